@@ -1,0 +1,42 @@
+"""The ``poppy-coach`` command: argument parsing only; each command calls into the package.
+
+Commands are grouped by area, one module each, and every module has ``register(subparsers)``
+that adds its commands with ``set_defaults(run=function)``. Heavy imports (pypot, zenoh)
+happen inside the command functions, so that ``--help`` and unrelated commands stay fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import sys
+
+from poppy_coach import __version__
+from poppy_coach.cli import analysis, link, robot, session
+from poppy_coach.errors import InputError
+
+_AREAS = (analysis, robot, link, session)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="poppy-coach", description="A Poppy robot coach for low-back-pain rehabilitation.")
+    parser.add_argument("--version", action="version", version=f"poppy-coach {__version__}")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log debug messages")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+    for area in _AREAS:
+        area.register(commands)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.verbose else logging.INFO,
+                        format="%(levelname)s %(name)s: %(message)s", stream=sys.stderr)
+    try:
+        return int(args.run(args) or 0)
+    except InputError as e:
+        print(f"poppy-coach: error: {e}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130

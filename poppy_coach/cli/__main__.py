@@ -1,0 +1,5 @@
+import sys
+
+from poppy_coach.cli import main
+
+sys.exit(main())
