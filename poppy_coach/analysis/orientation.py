@@ -88,11 +88,10 @@ def bone_axis_error_degrees(positions: np.ndarray, orientations: np.ndarray) -> 
 
     NaN where the joint has no orientation. Used to check derived against real orientations.
     """
-    missing = missing_orientations(orientations)
-    safe = np.where(missing[..., None], [1.0, 0, 0, 0], orientations)
-    y_axes = quaternion.to_matrix(safe / np.linalg.norm(safe, axis=-1, keepdims=True))[..., :, 1]
+    absent = np.linalg.norm(orientations, axis=-1) < 0.5
+    safe = np.where(absent[..., None], [1.0, 0, 0, 0], orientations)
+    y_axes = quaternion.to_matrix(safe)[..., :, 1]
     cos = np.clip(np.sum(y_axes * bone_directions(positions), axis=-1), -1.0, 1.0)
     err = np.degrees(np.arccos(cos))
-    has_frame = np.array([Joint(j) not in END_JOINTS for j in range(N_JOINTS)])
-    err[missing | ~has_frame] = np.nan
+    err[absent] = np.nan
     return err
