@@ -1,0 +1,542 @@
+"""The coaching state machine: one object that reacts to inputs and drives the parts.
+
+States and what moves between them (inputs are the small dataclasses below):
+
+    IDLE --short press / remote start--> INTRODUCING (intro + standing instructions spoken)
+    IDLE --long press--> TEACHING --press--> IDLE (the taught move is saved)
+    INTRODUCING --voice idle--> DEMONSTRATING (the robot plays the exercise, cues spoken)
+    DEMONSTRATING --DemoDone--> WATCHING ("your turn"; frames go to the live assessor)
+    WATCHING --repetition ended--> feedback; WATCHING again, DEMONSTRATING (replay),
+             the next exercise's INTRODUCING, or the end of the session
+    WATCHING --patient out of view / host lost--> PAUSED --patient back--> WATCHING
+    PAUSED or WATCHING --timeout--> end of session (cleanly: summary, records closed)
+    any session state --press, remote stop, very long press, safety stop--> end -> IDLE
+
+Nothing here blocks: the robot plays in its own thread and calls back (``Cue``,
+``DemoDone``), the voice speaks from its own queue, so speech never overlaps, and the
+assessor is fed frame by frame. ``handle`` takes one input, ``tick`` checks the clock;
+both are called from one thread (``session.runner.CoachRunner``), so the state needs no lock.
+The parts are typed by the Protocols below so that the machine can be tested with fakes.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from enum import Enum
+from typing import Any, Callable, Iterable, Protocol
+
+import numpy as np
+
+from poppy_coach.analysis.skeleton import UPPER_BODY
+
+log = logging.getLogger(__name__)
+
+_UPPER_BODY_INDEX = np.array([int(j) for j in UPPER_BODY])
+
+
+# ---------------------------------------------------------------------------------------
+# The parts the coach drives, as it needs them.
+
+class Robot(Protocol):
+    def demonstrate(self, exercise: str, on_cue: Callable[[str], None],
+                    on_done: Callable[[], None]) -> None:
+        """Start playing ``exercise`` and return at once; ``on_done`` when it has finished."""
+
+    def instructions(self, exercise: str) -> list[str]:
+        """Names of the phrases of the exercise's standing instructions."""
+
+    def stop(self) -> None:
+        """Stop any motion safely and go to the rest posture."""
+
+    def rest(self) -> None:
+        """Go to the rest posture (idle)."""
+
+    def teach_start(self) -> None:
+        """Make the arms compliant and record what the therapist's hands do."""
+
+    def teach_stop(self) -> str:
+        """Stop recording, save the move, return its name."""
+
+
+class Voice(Protocol):
+    def say_phrase(self, name: str, **fields: object) -> None:
+        """Queue a sentence of the phrase book; returns at once."""
+
+    def say(self, text: str) -> None:
+        """Queue a sentence given as text (the assessor's advice); returns at once."""
+
+    def busy(self) -> bool:
+        """True while a sentence is being spoken or waits in the queue."""
+
+
+class Assessor(Protocol):
+    def push(self, t: float, positions: np.ndarray, orientations: np.ndarray,
+             tracking: np.ndarray) -> list: ...
+
+    def reset(self) -> None: ...
+
+
+class SessionLog(Protocol):
+    def append(self, record: dict) -> None:
+        """Write one record durably (fsync) before returning."""
+
+    def close(self) -> None: ...
+
+
+class Records(Protocol):
+    def open_session(self, patient: str, started: datetime) -> SessionLog: ...
+
+
+class Publisher(Protocol):
+    def publish(self, kind: str, payload: dict) -> None: ...
+
+
+# ---------------------------------------------------------------------------------------
+# Inputs.
+
+@dataclass(frozen=True)
+class Press:
+    """A button press: "short", "long" or "very_long"."""
+    kind: str
+
+
+@dataclass(frozen=True)
+class Remote:
+    """A command from the remote control (zenoh key or keyboard): "start" or "stop"."""
+    command: str
+
+
+@dataclass(frozen=True)
+class Frame:
+    t: float
+    positions: np.ndarray
+    orientations: np.ndarray
+    tracking: np.ndarray
+
+
+@dataclass(frozen=True)
+class HostLost:
+    pass
+
+
+@dataclass(frozen=True)
+class HostBack:
+    pass
+
+
+@dataclass(frozen=True)
+class Cue:
+    """The robot's demonstration reached a spoken cue (a phrase name)."""
+    phrase: str
+
+
+@dataclass(frozen=True)
+class DemoDone:
+    pass
+
+
+@dataclass(frozen=True)
+class SafetyStop:
+    """The robot's safety monitor stopped the motion (overheating, lost bus)."""
+    reason: str
+
+
+Input = Press | Remote | Frame | HostLost | HostBack | Cue | DemoDone | SafetyStop
+
+
+# ---------------------------------------------------------------------------------------
+# Settings and the feedback rule.
+
+@dataclass(frozen=True)
+class ExercisePlan:
+    exercise: str
+    repetitions: int
+
+
+@dataclass(frozen=True)
+class CoachSettings:
+    programme: tuple[ExercisePlan, ...] = (ExercisePlan("CTK", 5),)
+    patient: str = "anonymous"
+    praise_above: float = 80.0        # KERAAL's threshold for praise
+    replay_below: float = 30.0        # ... and for replaying the demonstration
+    same_error_replay: int = 3        # the same error this many times in a row: replay
+    absent_after_s: float = 3.0       # no tracked body for this long: the patient has left
+    absence_timeout_s: float = 120.0  # paused for this long: the session ends
+    no_repetition_timeout_s: float = 180.0  # watching without a repetition: the session ends
+
+
+class State(Enum):
+    IDLE = "idle"
+    TEACHING = "teaching"
+    INTRODUCING = "introducing"
+    DEMONSTRATING = "demonstrating"
+    WATCHING = "watching"
+    PAUSED = "paused"
+
+
+class Feedback(Enum):
+    PRAISE = "praise"
+    ADVICE = "advice"
+    REPLAY = "replay"
+    ENCOURAGE = "encourage"
+
+
+def choose_feedback(score: float, error_streak: int, has_error: bool,
+                    settings: CoachSettings) -> Feedback:
+    """What to say after a repetition (KERAAL's rules, thresholds from the settings).
+
+    ``error_streak`` counts the repetitions in a row, this one included, with the same error.
+    """
+    if score < settings.replay_below or error_streak >= settings.same_error_replay:
+        return Feedback.REPLAY
+    if has_error:
+        return Feedback.ADVICE
+    if score >= settings.praise_above:
+        return Feedback.PRAISE
+    return Feedback.ENCOURAGE
+
+
+def body_in_view(tracking: np.ndarray) -> bool:
+    """A frame shows the patient when most upper-body joints are tracked or inferred."""
+    return int(np.count_nonzero(np.asarray(tracking)[_UPPER_BODY_INDEX])) * 2 > len(UPPER_BODY)
+
+
+# ---------------------------------------------------------------------------------------
+
+@dataclass
+class _ExerciseProgress:
+    plan: ExercisePlan
+    scores: list[float] = field(default_factory=list)
+    error_key: tuple[str, str] | None = None
+    error_streak: int = 0
+    advised_this_repetition: bool = False
+    repetition_started_wall: float | None = None
+
+
+class Coach:
+    """The coaching session; feed it inputs with ``handle`` and call ``tick`` often."""
+
+    def __init__(self, robot: Robot, voice: Voice, assessor_for: Callable[[str], Assessor],
+                 records: Records, settings: CoachSettings = CoachSettings(),
+                 publisher: Publisher | None = None,
+                 post: Callable[[Input], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.robot = robot
+        self.voice = voice
+        self.assessor_for = assessor_for
+        self.records = records
+        self.settings = settings
+        self.publisher = publisher
+        # Callbacks from the robot's thread come back through ``post`` (the runner's inbox);
+        # without a runner (tests) they are handled at once.
+        self.post = post or self.handle
+        self.clock = clock
+        self.state = State.IDLE
+        self.host_present = True
+        self._log: SessionLog | None = None
+        self._assessor: Assessor | None = None
+        self._remaining: list[ExercisePlan] = []
+        self._progress: _ExerciseProgress | None = None
+        self._done: list[_ExerciseProgress] = []
+        self._last_seen = 0.0
+        self._last_progress = 0.0
+        self._paused_since = 0.0
+        self._pause_reason = ""
+        self._demo_id = 0
+
+    # -- inputs ---------------------------------------------------------------------------
+
+    def handle(self, item: Input) -> None:
+        if isinstance(item, Frame):
+            self._on_frame(item)
+        elif isinstance(item, Press):
+            self._on_press(item.kind)
+        elif isinstance(item, Remote):
+            self._on_remote(item.command)
+        elif isinstance(item, Cue):
+            if self.state is State.DEMONSTRATING:
+                self.voice.say_phrase(item.phrase)
+        elif isinstance(item, DemoDone):
+            if getattr(item, "demo_id", self._demo_id) == self._demo_id:
+                self._on_demo_done()
+        elif isinstance(item, HostLost):
+            self.host_present = False
+            if self.state is State.WATCHING:
+                self._pause("host_lost")
+        elif isinstance(item, HostBack):
+            self.host_present = True
+            self._emit("host_back")
+        elif isinstance(item, SafetyStop):
+            if self.state is not State.IDLE:
+                self._end("safety", detail=item.reason)
+        else:
+            log.warning("ignored unknown input %r", item)
+
+    def tick(self) -> None:
+        now = self.clock()
+        s = self.settings
+        if self.state is State.INTRODUCING and not self.voice.busy():
+            self._start_demo()
+        elif self.state is State.WATCHING:
+            if now - self._last_seen > s.absent_after_s:
+                self._pause("patient_left")
+            elif now - self._last_progress > s.no_repetition_timeout_s:
+                self._end("timeout")
+        elif self.state is State.PAUSED and now - self._paused_since > s.absence_timeout_s:
+            self._end("timeout")
+
+    def shutdown(self, reason: str = "shutdown") -> None:
+        """End any session cleanly (motion stopped, records closed): the service is stopping
+        ("shutdown") or something failed ("error")."""
+        if self.state is State.TEACHING:
+            self._stop_teaching()
+        elif self.state is not State.IDLE:
+            self._end(reason)
+
+    # -- button and remote ----------------------------------------------------------------
+
+    def _on_press(self, kind: str) -> None:
+        if self.state is State.IDLE:
+            if kind == "short":
+                self._start_session()
+            elif kind == "long":
+                self._start_teaching()
+            elif kind == "very_long":
+                self.robot.stop()
+        elif self.state is State.TEACHING:
+            self._stop_teaching()
+            if kind == "very_long":
+                self.robot.stop()
+        else:
+            self._end("stopped")
+
+    def _on_remote(self, command: str) -> None:
+        if command == "start" and self.state is State.IDLE:
+            self._start_session()
+        elif command == "stop":
+            if self.state is State.TEACHING:
+                self._stop_teaching()
+            elif self.state is not State.IDLE:
+                self._end("stopped")
+        else:
+            log.info("remote command %r ignored in state %s", command, self.state.value)
+
+    def _start_teaching(self) -> None:
+        self.robot.teach_start()
+        self.voice.say_phrase("teach_start")
+        self._set(State.TEACHING)
+
+    def _stop_teaching(self) -> None:
+        name = self.robot.teach_stop()
+        self.voice.say_phrase("teach_saved")
+        self._emit("move_taught", move=name)
+        self._set(State.IDLE)
+
+    # -- the session ----------------------------------------------------------------------
+
+    def _start_session(self) -> None:
+        started = datetime.now(timezone.utc)
+        self._log = self.records.open_session(self.settings.patient, started)
+        self._remaining = list(self.settings.programme)
+        self._done = []
+        self._record("session_start", patient=self.settings.patient,
+                     programme=[{"exercise": p.exercise, "repetitions": p.repetitions}
+                                for p in self._remaining])
+        self.voice.say_phrase("session_start")
+        self._next_exercise()
+
+    def _next_exercise(self) -> None:
+        if self._progress is not None:
+            self._done.append(self._progress)
+            self._progress = None
+        if not self._remaining:
+            self._end("completed")
+            return
+        plan = self._remaining.pop(0)
+        self._progress = _ExerciseProgress(plan)
+        self._assessor = self.assessor_for(plan.exercise)
+        self.voice.say_phrase(f"intro_{plan.exercise.lower()}")
+        for phrase in self.robot.instructions(plan.exercise):
+            self.voice.say_phrase(phrase)
+        self._record("exercise_start", exercise=plan.exercise, repetitions=plan.repetitions)
+        self._set(State.INTRODUCING)
+
+    def _start_demo(self) -> None:
+        self._demo_id += 1
+        demo_id = self._demo_id
+        self._set(State.DEMONSTRATING)
+        # The robot calls back from its own thread; the id drops a stale ``DemoDone`` of a
+        # demonstration that was stopped.
+        self.robot.demonstrate(self._progress.plan.exercise,
+                               on_cue=lambda phrase: self.post(Cue(phrase)),
+                               on_done=lambda: self.post(_DemoDoneOf(demo_id)))
+
+    def _on_demo_done(self) -> None:
+        if self.state is not State.DEMONSTRATING:
+            return
+        self.voice.say_phrase("your_turn")
+        self._assessor.reset()
+        now = self.clock()
+        self._last_seen = self._last_progress = now
+        self._set(State.WATCHING)
+        if not self.host_present:
+            self._pause("host_lost")
+
+    def _on_frame(self, frame: Frame) -> None:
+        if self.state not in (State.WATCHING, State.PAUSED):
+            return
+        if not body_in_view(frame.tracking):
+            return
+        self._last_seen = self.clock()
+        if self.state is State.PAUSED:
+            if not self.host_present:
+                return
+            self.voice.say_phrase("welcome_back")
+            self._last_progress = self._last_seen
+            self._set(State.WATCHING)
+        for event in self._assessor.push(frame.t, frame.positions, frame.orientations,
+                                         frame.tracking):
+            self._on_assessment(event)
+            if self.state is not State.WATCHING:
+                break  # the exercise or the session ended: the rest of the events are moot
+
+    def _on_assessment(self, event: Any) -> None:
+        # Dispatch on the event's class name (poppy_coach.analysis.live's events).
+        kind = type(event).__name__
+        p = self._progress
+        if kind == "RepetitionStarted":
+            p.advised_this_repetition = False
+            p.repetition_started_wall = time.time()
+            self._last_progress = self.clock()
+        elif kind == "ErrorRecognised":
+            if not p.advised_this_repetition:
+                # Advice while moving, once per repetition, as soon as the error is seen.
+                self.voice.say(event.advice)
+                p.advised_this_repetition = True
+                self._emit("advice", exercise=p.plan.exercise, label=event.label,
+                           body_part=event.body_part, advice=event.advice)
+        elif kind == "RepetitionEnded":
+            self._on_repetition(event)
+
+    def _on_repetition(self, event: Any) -> None:
+        p = self._progress
+        self._last_progress = self.clock()
+        error = event.error
+        key = (error["label"], error["body_part"]) if error else None
+        if key is not None and key == p.error_key:
+            p.error_streak += 1
+        else:
+            p.error_key, p.error_streak = key, (1 if key else 0)
+        score = float(event.global_score)
+        feedback = choose_feedback(score, p.error_streak, key is not None, self.settings)
+        advice = error.get("advice") if error else None
+        p.scores.append(score)
+        done = len(p.scores)
+        left = p.plan.repetitions - done
+        record = {
+            "exercise": p.plan.exercise, "repetition": done,
+            "start": event.start, "end": event.end,
+            "started_at": p.repetition_started_wall, "ended_at": time.time(),
+            "global_score": score, "body_parts": dict(event.body_parts),
+            "segments": list(event.segments), "error": error,
+            "feedback": feedback.value,
+            "advice_given": advice if (feedback is Feedback.ADVICE
+                                       or p.advised_this_repetition) else None,
+        }
+        self._record("repetition", **record)
+        if self.publisher is not None:
+            self._publish("repetition", record)
+        if feedback is Feedback.ADVICE and not p.advised_this_repetition:
+            self.voice.say(advice)
+        elif feedback is Feedback.PRAISE:
+            self.voice.say_phrase("praise")
+        p.advised_this_repetition = False
+        if left <= 0:
+            self.voice.say_phrase("exercise_summary", count=done, score=round(_mean(p.scores)))
+            self._record("exercise_end", exercise=p.plan.exercise, repetitions=done,
+                         mean_score=_mean(p.scores))
+            self._next_exercise()
+        elif feedback is Feedback.REPLAY:
+            p.error_key, p.error_streak = None, 0
+            self.voice.say_phrase("replay_demo")
+            self._assessor.reset()
+            self._start_demo()
+        elif not self.voice.busy():
+            # Encouragement only into silence, so that feedback never queues up behind it.
+            self.voice.say_phrase("encourage", left=left)
+
+    def _pause(self, reason: str) -> None:
+        self._paused_since = self.clock()
+        self._pause_reason = reason
+        self._assessor.reset()  # the repetition in progress is lost, not half-scored
+        self.voice.say_phrase(reason)
+        self._set(State.PAUSED, reason=reason)
+
+    def _end(self, reason: str, detail: str = "") -> None:
+        """End the session from any state: motion stopped, summary spoken, records closed."""
+        was = self.state
+        if was is State.DEMONSTRATING or reason in ("stopped", "safety", "shutdown", "error"):
+            self._demo_id += 1  # a late DemoDone of the stopped demonstration is ignored
+            self.robot.stop()
+        else:
+            self.robot.rest()
+        if self._progress is not None:
+            self._done.append(self._progress)
+            self._progress = None
+        scores = [s for p in self._done for s in p.scores]
+        if reason != "completed":
+            self.voice.say_phrase(f"session_{reason}")
+        self.voice.say_phrase("session_summary", count=len(scores), score=round(_mean(scores)))
+        summary = {
+            "reason": reason, "detail": detail, "repetitions": len(scores),
+            "mean_score": _mean(scores),
+            "exercises": [{"exercise": p.plan.exercise, "repetitions": len(p.scores),
+                           "mean_score": _mean(p.scores)} for p in self._done],
+        }
+        self._record("session_end", **summary)
+        if self.publisher is not None:
+            self._publish("session", summary)
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        self._assessor = None
+        self._remaining = []
+        self._set(State.IDLE, reason=reason)
+
+    # -- helpers --------------------------------------------------------------------------
+
+    def _set(self, state: State, **fields: object) -> None:
+        self.state = state
+        self._emit("state", state=state.value, **fields)
+
+    def _emit(self, what: str, **fields: object) -> None:
+        log.info("%s %s", what, " ".join(f"{k}={v}" for k, v in fields.items()))
+
+    def _record(self, kind: str, **fields: object) -> None:
+        if self._log is None:
+            return
+        try:
+            self._log.append({"type": kind, **fields})
+        except OSError:
+            # A full or failing disk must not stop the coaching; the therapist loses the line.
+            log.exception("could not write the session record %s", kind)
+
+    def _publish(self, kind: str, payload: dict) -> None:
+        try:
+            self.publisher.publish(kind, payload)
+        except Exception:  # the network is never a reason to stop coaching
+            log.exception("could not publish %s", kind)
+
+
+@dataclass(frozen=True)
+class _DemoDoneOf(DemoDone):
+    """``DemoDone`` tagged with the demonstration it ends."""
+    demo_id: int = 0
+
+
+def _mean(values: Iterable[float]) -> float:
+    values = list(values)
+    return float(sum(values) / len(values)) if values else 0.0
