@@ -111,6 +111,11 @@ class Voice:
         self.say(text)
         return text
 
+    def busy(self) -> bool:
+        """True while a sentence is being spoken or waits in the queue."""
+        with self._idle:
+            return self._pending > 0
+
     def wait_idle(self, timeout: float | None = None) -> bool:
         """Wait until every queued sentence is finished; False if ``timeout`` ran out first."""
         with self._idle:

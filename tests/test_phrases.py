@@ -37,10 +37,13 @@ def test_all_files_merge_and_every_phrase_formats():
             assert text.strip() and "{" not in text
 
 
-SESSION_NEEDS = ["welcome", "exercise_intro", "your_turn", "praise_1", "praise_2",
-                 "encouragement_1", "patient_left", "patient_back", "sensor_lost",
-                 "session_end", "session_summary", "teach_started", "teach_stopped",
-                 "mute_notice", "watch_again"]
+# The phrases poppy_coach.session.coach asks for (its variants: praise_<n>, encourage_<n>).
+SESSION_NEEDS = ["session_start", "intro_ctk", "intro_elk", "intro_rtk", "your_turn",
+                 "praise_1", "praise_2", "encourage_1", "encourage_2", "replay_demo",
+                 "patient_left", "welcome_back", "host_lost", "exercise_summary",
+                 "session_summary", "session_stopped", "session_timeout", "session_safety",
+                 "session_error", "session_shutdown", "teach_start", "teach_saved",
+                 "mute_notice", "ready"]
 
 
 def test_session_phrases_present():

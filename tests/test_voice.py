@@ -25,7 +25,7 @@ def rms(path):
 @pytest.mark.parametrize("language", ["en", "fr"])
 def test_speech_into_wav_has_the_length_of_speech(tmp_path, language):
     with Voice(language, wav_dir=tmp_path) as voice:
-        text = voice.say_phrase("session_summary", repetitions=9, minutes=12, average=74)
+        text = voice.say_phrase("session_summary", count=9, score=74)
         assert voice.wait_idle(30)
         (utterance,) = voice.history
     assert utterance.spoken and utterance.text == text
@@ -43,7 +43,7 @@ def test_slower_rate_speaks_longer(tmp_path):
     durations = []
     for rate in (130, 260):
         with Voice("en", wav_dir=tmp_path / str(rate), rate=rate) as voice:
-            voice.say_phrase("welcome", count=3)
+            voice.say_phrase("session_start")
             assert voice.wait_idle(30)
             durations.append(wav_duration(voice.history[0].wav))
     assert durations[0] > 1.5 * durations[1]
@@ -56,7 +56,9 @@ def test_say_returns_at_once_and_sentences_never_overlap(tmp_path):
         for n in range(4):
             voice.say_phrase("praise")
         queued_in = time.monotonic() - start
+        assert voice.busy()
         assert voice.wait_idle(30)
+        assert not voice.busy()
         history = voice.history
     assert queued_in < min(u.ended - u.started for u in history) * 4  # say() did not speak
     assert [u.wav.name[:4] for u in history] == ["0001", "0002", "0003", "0004"]
@@ -98,7 +100,7 @@ def test_unknown_phrase_is_a_clear_error():
 def test_cancel_cuts_the_queue(tmp_path):
     with Voice("en", wav_dir=tmp_path) as voice:
         for _ in range(20):
-            voice.say_phrase("welcome", count=3)
+            voice.say_phrase("session_start")
         voice.cancel()
         assert voice.wait_idle(10)
         assert len(voice.history) < 20
