@@ -1,0 +1,142 @@
+"""Dynamic time warping of pose sequences with a geodesic cost and a band.
+
+Written here rather than taken from a library: the libraries fall short for poses on a
+manifold. dtaidistance's fast C path takes only Euclidean vectors (a custom distance falls
+back to pure Python), tslearn needs numba, fastdtw coarsens by averaging samples (invalid for
+quaternions). Here the cost matrix comes from the manifold's geodesic distance (positions and
+orientations), cells outside a Sakoe-Chiba band cost infinity (not a constant), and each row
+of the recurrence is computed with numpy in one pass (the min-plus prefix trick below), so
+aligning two 200-frame sequences takes milliseconds.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from poppy_coach.analysis.manifold import ProductManifold, Sphere3
+
+DEFAULT_BAND = 0.25  # fraction of the longer sequence a frame may drift from the diagonal
+
+
+@dataclass(frozen=True)
+class Alignment:
+    """Result of a DTW alignment of x (N frames) to y (M frames).
+
+    Attributes:
+        path: (L, 2) int pairs (i, j), monotone, from (0, 0) to (N-1, M-1).
+        cost: total cost along the path (sum of the matched cells' costs).
+    """
+
+    path: np.ndarray
+    cost: float
+
+    def index_of_x(self, n_x: int) -> np.ndarray:
+        """(N,) for each frame of x, the first frame of y it is matched to."""
+        out = np.full(n_x, np.iinfo(int).max)
+        np.minimum.at(out, self.path[:, 0], self.path[:, 1])
+        return out
+
+    def index_of_y(self, n_y: int) -> np.ndarray:
+        """(M,) for each frame of y, the middle frame of x matched to it."""
+        i, j = self.path[:, 0], self.path[:, 1]
+        first = np.full(n_y, np.iinfo(int).max)
+        last = np.full(n_y, -1)
+        np.minimum.at(first, j, i)
+        np.maximum.at(last, j, i)
+        return (first + last) // 2
+
+
+def cost_matrix(x: np.ndarray, y: np.ndarray, manifold: ProductManifold) -> np.ndarray:
+    """(N, ambient), (M, ambient) -> (N, M) geodesic distances between all pairs.
+
+    The same distance as ``manifold.dist`` (sqrt of the sum of squared factor distances),
+    computed from Gram matrices instead of N x M Log maps (50 times faster): Euclidean
+    factors from |a|^2 + |b|^2 - 2 a.b, each S^3 factor as the angle atan2(sqrt(1 - d^2), |d|)
+    of the dot d (|d|: q ~ -q). The cancellation in 1 - d^2 costs ~1e-8 rad near zero,
+    irrelevant to an alignment.
+    """
+    x = np.atleast_2d(np.asarray(x, dtype=float))
+    y = np.atleast_2d(np.asarray(y, dtype=float))
+    total = np.zeros((len(x), len(y)))
+    for factor, sl in zip(manifold.factors, manifold.ambient_slices):
+        a, b = x[:, sl], y[:, sl]
+        if isinstance(factor, Sphere3):
+            a = a / np.linalg.norm(a, axis=1, keepdims=True)
+            b = b / np.linalg.norm(b, axis=1, keepdims=True)
+            d = np.minimum(np.abs(a @ b.T), 1.0)
+            total += np.arctan2(np.sqrt(1.0 - d * d), d) ** 2
+        else:
+            total += np.maximum(np.sum(a * a, 1)[:, None] + np.sum(b * b, 1)[None] - 2 * a @ b.T,
+                                0.0)
+    return np.sqrt(total)
+
+
+def band_limits(n: int, m: int, band: float = DEFAULT_BAND) -> tuple[np.ndarray, np.ndarray]:
+    """Columns [lo[i], hi[i]) allowed in row i: a band of half-width ``band * max(n, m)``
+    around the diagonal from (0, 0) to (n-1, m-1); always wide enough to join the corners."""
+    radius = max(1, int(np.ceil(band * max(n, m))))
+    centre = np.arange(n) * (m - 1) / max(n - 1, 1)
+    lo = np.clip(np.floor(centre - radius).astype(int), 0, m - 1)
+    hi = np.clip(np.ceil(centre + radius).astype(int) + 1, 1, m)
+    lo[0], hi[-1] = 0, m
+    # Monotone limits keep every row reachable from the previous one.
+    return np.minimum.accumulate(lo[::-1])[::-1], np.maximum.accumulate(hi)
+
+
+def accumulate(cost: np.ndarray, band: float = DEFAULT_BAND) -> np.ndarray:
+    """(N, M) cost -> (N, M) accumulated cost D, infinite outside the band.
+
+    D[i, j] = c[i, j] + min(D[i-1, j], D[i-1, j-1], D[i, j-1]). Within row i the dependency
+    on D[i, j-1] is a min-plus prefix: with a[j] = c[i, j] + min(D[i-1, j], D[i-1, j-1]) and
+    S the running sum of c[i, :], D[i, j] = min_k<=j (a[k] + S[j] - S[k]), that is
+    S + minimum.accumulate(a - S): one vectorised pass per row.
+    """
+    n, m = cost.shape
+    lo, hi = band_limits(n, m, band)
+    d = np.full((n, m), np.inf)
+    prev = np.full(m + 1, np.inf)  # prev[j + 1] = D[i-1, j]; prev[0] = D[i-1, -1] = inf
+    for i in range(n):
+        a_, b_ = lo[i], hi[i]
+        c = cost[i, a_:b_]
+        a = c + np.minimum(prev[a_ + 1:b_ + 1], prev[a_:b_])
+        if i == 0:
+            a[0] = c[0]  # the path starts at (0, 0)
+        s = np.cumsum(c)
+        d[i, a_:b_] = s + np.minimum.accumulate(a - s)
+        prev = np.full(m + 1, np.inf)
+        prev[1:] = d[i]
+    return d
+
+
+def backtrack(d: np.ndarray) -> np.ndarray:
+    """(L, 2) optimal path through an accumulated cost matrix, from (0, 0) to the end."""
+    i, j = d.shape[0] - 1, d.shape[1] - 1
+    path = [(i, j)]
+    while i > 0 or j > 0:
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            options = (d[i - 1, j - 1], d[i - 1, j], d[i, j - 1])
+            step = int(np.argmin(options))
+            i, j = (i - 1, j - 1) if step == 0 else (i - 1, j) if step == 1 else (i, j - 1)
+        path.append((i, j))
+    return np.array(path[::-1])
+
+
+def align(x: np.ndarray, y: np.ndarray, manifold: ProductManifold,
+          band: float = DEFAULT_BAND) -> Alignment:
+    """Align pose sequence x (N, ambient) to y (M, ambient) on ``manifold``."""
+    cost = cost_matrix(x, y, manifold)
+    d = accumulate(cost, band)
+    return Alignment(backtrack(d), float(d[-1, -1]))
+
+
+def warp_to(x: np.ndarray, y: np.ndarray, manifold: ProductManifold,
+            band: float = DEFAULT_BAND) -> np.ndarray:
+    """x resampled on y's time line: (M, ambient), frame j = the x frame matched to y[j]."""
+    alignment = align(x, y, manifold, band)
+    return np.asarray(x)[alignment.index_of_y(len(y))]

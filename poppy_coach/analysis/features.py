@@ -1,0 +1,126 @@
+"""Pose features of the KERAAL method and the manifold they live on.
+
+A pose is the 11 ``UPPER_BODY`` joints, each as (orientation quaternion w,x,y,z, position):
+positions relative to SpineShoulder divided by the spine length (SpineShoulder to SpineMid),
+so that people of different sizes and places in front of the sensor compare; quaternions
+sign-consistent (one hemisphere per joint), so that means and filters of them are valid.
+
+Flat layout of one pose (``POSE_DIM`` = 77 values), joint by joint in ``UPPER_BODY`` order:
+    [qw, qx, qy, qz, px, py, pz] * 11
+Its manifold is (S^3 x R^3)^11 (``pose_manifold()``); the model's manifold puts time in
+front: R x (S^3 x R^3)^11 (``time_pose_manifold()``), factor 0 being time.
+
+Every function works on one frame (joint axis first) as well as on a sequence (time first),
+so that a live assessor can compute features frame by frame.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from poppy_coach.analysis import quaternion
+from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
+from poppy_coach.analysis.skeleton import BODY_PARTS, UPPER_BODY, Joint, Recording
+
+FEATURE_JOINTS: tuple[Joint, ...] = UPPER_BODY
+N_FEATURE_JOINTS = len(FEATURE_JOINTS)
+JOINT_DIM = 7  # quaternion (4) + position (3)
+POSE_DIM = N_FEATURE_JOINTS * JOINT_DIM
+BODY_PART_NAMES: tuple[str, ...] = ("left_arm", "right_arm", "spine")
+_MIN_SPINE = 1e-3  # metres; below this the skeleton is degenerate
+_IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def spine_length(positions: np.ndarray) -> np.ndarray:
+    """(..., 25, 3) positions -> (...) SpineShoulder-SpineMid distance in metres."""
+    p = np.asarray(positions, dtype=float)
+    return np.linalg.norm(p[..., Joint.SpineShoulder, :] - p[..., Joint.SpineMid, :], axis=-1)
+
+
+def sign_align(quaternions: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Flip each quaternion (..., 4) into the hemisphere of ``reference`` (broadcastable)."""
+    q = np.asarray(quaternions, dtype=float)
+    dot = np.sum(q * reference, axis=-1, keepdims=True)
+    return np.where(dot < 0, -q, q)
+
+
+def pose_features(positions: np.ndarray, orientations: np.ndarray,
+                  scale: float | np.ndarray | None = None,
+                  reference: np.ndarray | None = None) -> np.ndarray:
+    """Skeleton frame(s) -> flat pose vector(s).
+
+    Args:
+        positions: (25, 3) or (T, 25, 3) metres.
+        orientations: (25, 4) or (T, 25, 4) quaternions (w, x, y, z).
+        scale: spine length to divide positions by. None: the median spine length of the
+            given frames (one frame: its own), which is steadier than a per-frame length.
+            A live assessor passes the length it has estimated so far.
+        reference: (POSE_DIM,) pose whose quaternions give each joint's hemisphere
+            (typically the model's ideal pose). None: w >= 0 for the first frame, then sign
+            continuity in time.
+    Returns:
+        (POSE_DIM,) or (T, POSE_DIM).
+    """
+    p = np.asarray(positions, dtype=float)
+    q = np.asarray(orientations, dtype=float)
+    single = p.ndim == 2
+    if single:
+        p, q = p[None], q[None]
+    if scale is None:
+        scale = float(np.median(spine_length(p)))
+    scale = np.maximum(np.asarray(scale, dtype=float), _MIN_SPINE)
+    scale = scale[..., None, None] if scale.ndim == 1 else scale
+    joints = list(FEATURE_JOINTS)
+    rel = (p[:, joints] - p[:, [Joint.SpineShoulder]]) / scale
+    quat = q[:, joints]
+    quat = quat / np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
+    if reference is None:
+        # First frame in the w >= 0 hemisphere, then each frame near the previous one.
+        quat = np.concatenate([sign_align(quat[:1], _IDENTITY), quat[1:]])
+        quat = quaternion.make_sign_continuous(quat)
+    else:
+        ref = np.asarray(reference, dtype=float).reshape(N_FEATURE_JOINTS, JOINT_DIM)[:, :4]
+        quat = sign_align(quat, ref)
+    out = np.concatenate([quat, rel], axis=-1).reshape(len(p), POSE_DIM)
+    return out[0] if single else out
+
+
+def recording_features(recording: Recording, reference: np.ndarray | None = None) -> np.ndarray:
+    """(T, POSE_DIM) pose features of a whole recording."""
+    return pose_features(recording.positions, recording.orientations, reference=reference)
+
+
+@lru_cache(maxsize=None)
+def pose_manifold() -> ProductManifold:
+    """(S^3 x R^3)^11: one quaternion and one position factor per joint."""
+    return ProductManifold([f for _ in FEATURE_JOINTS for f in (Sphere3(), Euclidean(3))])
+
+
+@lru_cache(maxsize=None)
+def time_pose_manifold() -> ProductManifold:
+    """R x (S^3 x R^3)^11: factor 0 is time, then the factors of ``pose_manifold()``."""
+    return ProductManifold([Euclidean(1)] + [f for _ in FEATURE_JOINTS
+                                             for f in (Sphere3(), Euclidean(3))])
+
+
+def joint_factors(joints: tuple[Joint, ...], with_time: bool = True) -> tuple[int, ...]:
+    """Factor indices of ``joints`` (quaternion and position) in the (time-)pose manifold."""
+    offset = 1 if with_time else 0
+    out = []
+    for j in joints:
+        k = FEATURE_JOINTS.index(j)
+        out += [offset + 2 * k, offset + 2 * k + 1]
+    return tuple(out)
+
+
+def body_part_factors(part: str, with_time: bool = True) -> tuple[int, ...]:
+    """Factor indices of a body part (``BODY_PARTS`` key); time (factor 0) first if asked."""
+    return ((0,) if with_time else ()) + joint_factors(BODY_PARTS[part], with_time)
+
+
+def with_time(times: np.ndarray, poses: np.ndarray) -> np.ndarray:
+    """(..., ) times and (..., POSE_DIM) poses -> (..., 1 + POSE_DIM) points of the model."""
+    times = np.asarray(times, dtype=float)
+    return np.concatenate([times[..., None], np.asarray(poses, dtype=float)], axis=-1)

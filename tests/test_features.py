@@ -1,0 +1,74 @@
+"""Pose features: layout, normalisation, sign consistency, one frame = a row of a sequence."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from poppy_coach.analysis import features as F
+from poppy_coach.analysis.skeleton import BODY_PARTS, UPPER_BODY, Joint
+from poppy_coach.recordings import read_recording
+
+DATA = Path(__file__).parent / "data"
+
+
+@pytest.fixture(scope="module")
+def rec():
+    return read_recording(DATA / "keraal" / "G3-CTK-C-0.txt.gz")
+
+
+def test_layout_matches_the_manifolds(rec):
+    x = F.recording_features(rec)
+    assert x.shape == (rec.n_frames, F.POSE_DIM) == (rec.n_frames, 77)
+    assert F.pose_manifold().ambient_dim == F.POSE_DIM
+    assert F.time_pose_manifold().ambient_dim == 1 + F.POSE_DIM
+    assert F.time_pose_manifold().tangent_dim == 1 + 11 * 6
+
+
+def test_positions_relative_to_spine_shoulder_in_spine_lengths(rec):
+    x = F.recording_features(rec).reshape(rec.n_frames, 11, 7)
+    spine = float(np.median(F.spine_length(rec.positions)))
+    k = UPPER_BODY.index(Joint.SpineShoulder)
+    assert np.allclose(x[:, k, 4:], 0.0)
+    m = UPPER_BODY.index(Joint.SpineMid)
+    expected = (rec.positions[:, Joint.SpineMid] - rec.positions[:, Joint.SpineShoulder]) / spine
+    assert np.allclose(x[:, m, 4:], expected)
+    # The spine joint is about one spine length below SpineShoulder.
+    assert np.median(np.linalg.norm(x[:, m, 4:], axis=1)) == pytest.approx(1.0, rel=0.05)
+
+
+def test_scale_invariance(rec):
+    a = F.pose_features(rec.positions, rec.orientations)
+    b = F.pose_features(rec.positions * 1.3 + [0.5, -0.2, 1.0], rec.orientations)
+    assert np.allclose(a, b)
+
+
+def test_quaternions_unit_and_sign_continuous(rec):
+    q = F.recording_features(rec).reshape(rec.n_frames, 11, 7)[..., :4]
+    assert np.allclose(np.linalg.norm(q, axis=-1), 1.0)
+    assert (np.sum(q[1:] * q[:-1], axis=-1) > 0).all()
+    assert (q[0, :, 0] >= 0).all()
+    # Flipping input signs at random changes nothing.
+    flips = np.where(np.random.default_rng(0).random(rec.orientations.shape[:2]) < 0.5, -1, 1)
+    q2 = F.pose_features(rec.positions, rec.orientations * flips[..., None]).reshape(q.shape[0], 11, 7)
+    assert np.allclose(q2[..., :4], q)
+
+
+def test_one_frame_equals_the_row_of_a_sequence(rec):
+    seq = F.recording_features(rec)
+    scale = float(np.median(F.spine_length(rec.positions)))
+    for t in (0, 57, rec.n_frames - 1):
+        one = F.pose_features(rec.positions[t], rec.orientations[t], scale=scale, reference=seq[t])
+        assert one.shape == (F.POSE_DIM,)
+        assert np.allclose(one, seq[t])
+
+
+def test_body_part_factors_pick_the_part_joints():
+    m = F.time_pose_manifold()
+    for part, joints in BODY_PARTS.items():
+        factors = F.body_part_factors(part)
+        assert factors[0] == 0
+        sub, amb, _ = m.sub_manifold(factors)
+        assert sub.ambient_dim == 1 + 7 * len(joints)
+    all_parts = set().union(*(F.body_part_factors(p, with_time=False) for p in BODY_PARTS))
+    assert all_parts == set(range(22))
