@@ -1,0 +1,188 @@
+"""Finding repetitions in a continuous stream of poses.
+
+Online (``RepetitionFinder``, one frame at a time, constant cost): a repetition starts when
+the motion value rises above the model's threshold after rest, ``START_MARGIN`` frames
+before that crossing (as the offline start detection does). It ends once the alignment to
+the ideal movement has gone most of the way (``min_progress``) and either
+
+- the patient rests (motion value under the threshold for ``rest_frames`` frames): the
+  repetition ends at the last of them (rest-motion-rest, as in a KERAAL session); or
+- the patient goes on without a pause (back-to-back repetitions, as in KIMORE): the pose
+  reaches the ideal movement's final pose and leaves it again; the repetition ends at the
+  frame nearest that pose, and the next one starts there.
+
+Gating on the alignment's progress is what keeps a movement that passes its rest pose
+half-way (ELK: one arm, back to the middle, the other arm) in one repetition.
+
+Offline (``split_cycles``): cut a recording at the prominent minima of a 1-D phase signal
+(e.g. the projection on the main direction of motion), for learning from recordings that
+hold several repetitions with no model yet.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import find_peaks
+
+from poppy_coach.analysis.manifold import ProductManifold
+from poppy_coach.analysis.segmentation import START_MARGIN
+
+_KARCHER_TOL = 1e-10  # squared step norm, as segmentation.motion_values
+_KARCHER_STEPS = 20
+
+
+class OnlineMotionValue:
+    """segmentation.motion_values one frame at a time: the std of the geodesic distances of
+    the last ``window`` poses to their Karcher mean.
+
+    A ring buffer holds the window. The Karcher iteration starts where the batch version
+    starts (the window's middle frame; ``karcher_mean`` for the first, shorter windows): the
+    mean of quaternions far apart need not be unique, and the same start finds the same one.
+    """
+
+    def __init__(self, manifold: ProductManifold, window: int, dim: int):
+        self.manifold = manifold
+        self.window = max(2, int(window))
+        self._buffer = np.zeros((self.window, dim))
+        self.reset()
+
+    def reset(self) -> None:
+        self._count = 0
+
+    def push(self, pose: np.ndarray) -> float:
+        w = self.window
+        self._buffer[self._count % w] = pose
+        self._count += 1
+        n = self._count
+        if n == 1:
+            return 0.0
+        if n < w:
+            poses = self._buffer[:n]
+            mean = self.manifold.karcher_mean(poses)
+        else:
+            poses = self._buffer
+            mean = poses[(n - w + w // 2) % w]
+            for _ in range(_KARCHER_STEPS):
+                step = self.manifold.log(poses, mean).mean(axis=0)
+                mean = self.manifold.exp(step, mean)
+                if float(step @ step) < _KARCHER_TOL:
+                    break
+        return float(np.std(self.manifold.dist(poses, mean)))
+
+
+@dataclass(frozen=True)
+class RepetitionBoundary:
+    """A repetition starts or ends at stream frame ``frame`` (``kind``: "start" | "end" |
+    "abandon": the movement stopped or ran too long before reaching the end)."""
+
+    kind: str
+    frame: int
+
+
+class RepetitionFinder:
+    """Online start/end detection of repetitions; feed it every frame with ``push``.
+
+    Args:
+        threshold: motion value above which the patient is moving (the model's).
+        start_margin: frames before the first crossing where a repetition starts.
+        min_progress: fraction of the ideal movement the alignment must have reached before
+            a repetition may end.
+        rest_frames: still frames that end a repetition.
+        leave_distance: how far (geodesic distance) the pose must move away again from its
+            nearest approach to the final pose to end a back-to-back repetition.
+        max_frames: a repetition running longer is abandoned (the patient did something
+            else).
+    """
+
+    def __init__(self, threshold: float, leave_distance: float, max_frames: int,
+                 start_margin: int = START_MARGIN, min_progress: float = 0.85,
+                 rest_frames: int = 10):
+        self.threshold = float(threshold)
+        self.leave_distance = float(leave_distance)
+        self.max_frames = int(max_frames)
+        self.start_margin = int(start_margin)
+        self.min_progress = float(min_progress)
+        self.rest_frames = int(rest_frames)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the current repetition; wait for rest then motion again."""
+        self.active = False
+        self.start = -1
+        self._earliest = 0  # a new repetition cannot start before the last one's end
+        self._still = 0
+        self._was_moving = True  # a stream that starts in motion waits for rest first
+        self._nearest = np.inf
+        self._nearest_frame = -1
+
+    def begin(self, frame: int) -> None:
+        """Start a repetition at ``frame`` (used after a back-to-back end)."""
+        self.active = True
+        self.start = frame
+        self._still = 0
+        self._nearest = np.inf
+        self._nearest_frame = -1
+
+    def push(self, frame: int, motion: float, progress: float = 0.0,
+             end_distance: float = np.inf) -> list[RepetitionBoundary]:
+        """One frame: its index, motion value, and, while a repetition is active, the
+        alignment's progress (0..1) and the pose's distance to the ideal final pose."""
+        moving = motion > self.threshold
+        if not self.active:
+            events = []
+            if moving and not self._was_moving:
+                start = max(self._earliest, frame - self.start_margin)
+                self.begin(start)
+                events.append(RepetitionBoundary("start", start))
+            self._was_moving = moving
+            return events
+        self._was_moving = moving
+        self._still = 0 if moving else self._still + 1
+        if frame - self.start + 1 > self.max_frames:
+            return self._close("abandon", frame)
+        if progress < self.min_progress:
+            return []
+        if self._still >= self.rest_frames:
+            return self._close("end", frame)
+        if end_distance < self._nearest:
+            self._nearest, self._nearest_frame = end_distance, frame
+        elif end_distance > self._nearest + self.leave_distance and moving:
+            end = self._nearest_frame
+            events = self._close("end", end)
+            self.begin(end + 1)
+            events.append(RepetitionBoundary("start", end + 1))
+            return events
+        return []
+
+    def finish(self, frame: int) -> list[RepetitionBoundary]:
+        """The stream ended at ``frame``: end the current repetition if it got far enough."""
+        if not self.active:
+            return []
+        return self._close("end" if self._nearest_frame >= 0 else "abandon", frame)
+
+    def _close(self, kind: str, frame: int) -> list[RepetitionBoundary]:
+        self.active = False
+        self._earliest = frame + 1
+        self._was_moving = kind == "abandon"  # after giving up, wait for rest again
+        return [RepetitionBoundary(kind, frame)]
+
+
+def split_cycles(signal: np.ndarray, min_frames: int, prominence: float = 0.4
+                 ) -> list[tuple[int, int]]:
+    """Cut a 1-D phase signal (T,) into cycles between consecutive prominent minima.
+
+    ``prominence`` is a fraction of the signal's robust range (5th to 95th percentile), so
+    it adapts to the amplitude of each person's movement; minima closer than ``min_frames``
+    are one. Returns [start, end) frame pairs.
+    """
+    s = np.asarray(signal, dtype=float)
+    lo, hi = np.percentile(s, [5, 95])
+    # A high sample at each end makes a rest at the start or the end of the recording a
+    # minimum too (find_peaks never reports the first or last sample).
+    padded = np.concatenate([[s.max()], s, [s.max()]])
+    minima, _ = find_peaks(-padded, prominence=prominence * max(hi - lo, 1e-12),
+                           distance=max(1, int(min_frames)))
+    minima = np.clip(minima - 1, 0, len(s) - 1)
+    return [(int(a), int(b) + 1) for a, b in zip(minima[:-1], minima[1:])]
