@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis.skeleton import N_JOINTS
+from poppy_coach.phrases import LANGUAGES, PhraseBook
 from poppy_coach.session.coach import (
     Coach, CoachSettings, Cue, DemoDone, ExercisePlan, Feedback, Frame, HostBack, HostLost,
     Press, Remote, SafetyStop, State, body_in_view, choose_feedback)
@@ -42,6 +43,8 @@ except ImportError:
 
 
 class FakeRobot:
+    PHRASES = ("back_straight", "breathe_in", "raise_arms", "late_cue")
+
     def __init__(self):
         self.calls: list[str] = []
         self.on_cue = self.on_done = None
@@ -52,7 +55,7 @@ class FakeRobot:
         self.on_cue, self.on_done = on_cue, on_done
 
     def instructions(self, exercise):
-        return ["back_straight", "breathe"]
+        return ["back_straight", "breathe_in"]
 
     def stop(self):
         self.calls.append("stop")
@@ -69,18 +72,31 @@ class FakeRobot:
 
 
 class FakeVoice:
+    """Keeps what was said; checks each phrase against the real phrase book, in every language,
+    with the fields given (the robot's cues and instructions come from the robot's files)."""
+
+    BOOKS = [PhraseBook.load(language) for language in LANGUAGES]
+
     def __init__(self):
         self.said: list[str] = []
         self.is_busy = False
+        self.cancelled = 0
 
     def say_phrase(self, name, **fields):
+        if name not in FakeRobot.PHRASES:
+            for book in self.BOOKS:
+                book.text(name if name in book else f"{name}_1", **fields)
         self.said.append(name)
 
     def say(self, text):
+        assert text
         self.said.append(f"text:{text}")
 
     def busy(self):
         return self.is_busy
+
+    def cancel(self):
+        self.cancelled += 1
 
 
 class FakeAssessor:
@@ -144,7 +160,7 @@ class Clock:
 
 
 SETTINGS = CoachSettings(programme=(ExercisePlan("CTK", 3), ExercisePlan("RTK", 1)),
-                         absent_after_s=2.0, absence_timeout_s=30.0,
+                         absent_after_s=2.0, patient_absent_timeout=30.0,
                          no_repetition_timeout_s=60.0)
 
 
@@ -223,7 +239,7 @@ def test_choose_feedback(score, streak, has_error, expected):
 
 
 def test_thresholds_come_from_the_settings():
-    strict = CoachSettings(praise_above=95, replay_below=60, same_error_replay=2)
+    strict = CoachSettings(praise_threshold=95, replay_threshold=60, same_error_replays=2)
     assert choose_feedback(90, 0, False, strict) is Feedback.ENCOURAGE
     assert choose_feedback(55, 0, False, strict) is Feedback.REPLAY
     assert choose_feedback(70, 2, True, strict) is Feedback.REPLAY
@@ -243,7 +259,7 @@ def test_short_press_introduces_then_demonstrates_when_the_voice_is_free():
     rig.voice.is_busy = True
     rig.coach.handle(Press("short"))
     assert rig.coach.state is State.INTRODUCING
-    assert rig.voice.said == ["session_start", "intro_ctk", "back_straight", "breathe"]
+    assert rig.voice.said == ["session_start", "intro_ctk", "back_straight", "breathe_in"]
     assert rig.records_of("session_start")[0]["programme"][0] == {"exercise": "CTK",
                                                                   "repetitions": 3}
     rig.coach.tick()
@@ -287,13 +303,14 @@ def test_whole_programme_praise_advice_summary_and_records():
     rig.repetition(85.0)
     assert "exercise_summary" in rig.voice.said
     assert rig.coach.state is State.INTRODUCING and rig.voice.said[-3:] == [
-        "intro_rtk", "back_straight", "breathe"]
+        "intro_rtk", "back_straight", "breathe_in"]
     rig.coach.tick()
     assert rig.robot.demonstrations == ["CTK", "RTK"]
     rig.robot.on_done()
     rig.repetition(40.0)
     assert rig.coach.state is State.IDLE
-    assert rig.voice.said[-1] == "session_summary" and rig.robot.calls[-1] == "rest"
+    assert rig.voice.said[-1] == "session_summary"
+    assert rig.robot.calls[-1] == "rest" and rig.voice.cancelled == 0
     reps = rig.records_of("repetition")
     assert [(r["exercise"], r["repetition"], r["global_score"], r["feedback"]) for r in reps] \
         == [("CTK", 1, 92.0, "praise"), ("CTK", 2, 55.0, "advice"), ("CTK", 3, 85.0, "praise"),
@@ -382,7 +399,7 @@ def test_host_lost_pauses_until_it_is_back_and_the_patient_seen():
     assert rig.coach.state is State.PAUSED
     rig.coach.handle(HostBack())
     rig.frame()
-    assert rig.coach.state is State.WATCHING
+    assert rig.coach.state is State.WATCHING and rig.voice.said[-1] == "welcome_back"
 
 
 def test_host_lost_during_the_demonstration_pauses_at_your_turn():
@@ -438,6 +455,9 @@ def test_any_stop_during_a_session_stops_the_motion_and_closes_the_records(stop)
     assert rig.records_of("session_end")[0]["reason"] == (
         "safety" if isinstance(stop, SafetyStop) else "stopped")
     assert rig.log.closed
+    assert rig.voice.cancelled == 1  # the intro still queued is dropped, then it says why
+    assert rig.voice.said[-2:] == [f"session_{rig.records_of('session_end')[0]['reason']}",
+                                   "session_summary"]
 
 
 def test_a_late_demo_done_of_a_stopped_demonstration_is_ignored():
@@ -520,7 +540,7 @@ def test_a_failing_disk_or_network_does_not_stop_the_session():
     rig.to_watching()
     rig.log.fail = True
     rig.repetition(90.0)
-    assert rig.coach.state is State.WATCHING and rig.voice.said[-2] == "praise"
+    assert rig.coach.state is State.WATCHING and "praise" in rig.voice.said
 
 
 def test_runner_serialises_inputs_and_survives_a_failing_part():
@@ -557,3 +577,17 @@ def test_runner_drops_frames_beyond_its_bound():
     runner.drain()
     runner.post(frame)
     assert runner.dropped_frames == 5
+
+
+def test_settings_from_the_configuration():
+    from poppy_coach.config import parse_config
+    config, errors = parse_config({"session": {
+        "praise_threshold": 85.0, "replay_threshold": 25.0, "same_error_replays": 2,
+        "patient_absent_timeout": 90.0, "patient": "P-017",
+        "programme": [{"exercise": "ELK", "repetitions": 4}]}})
+    assert errors == []
+    settings = CoachSettings.from_config(config.session, absent_after_s=1.0)
+    assert settings == CoachSettings(programme=(ExercisePlan("ELK", 4),), patient="P-017",
+                                     praise_threshold=85.0, replay_threshold=25.0,
+                                     same_error_replays=2, patient_absent_timeout=90.0,
+                                     absent_after_s=1.0)

@@ -61,8 +61,8 @@ class Robot(Protocol):
         """Stop recording, save the move, return its name."""
 
 
-class Voice(Protocol):
-    def say_phrase(self, name: str, **fields: object) -> None:
+class Voice(Protocol):  # poppy_coach.voice.Voice
+    def say_phrase(self, name: str, **fields: object) -> object:
         """Queue a sentence of the phrase book; returns at once."""
 
     def say(self, text: str) -> None:
@@ -70,6 +70,9 @@ class Voice(Protocol):
 
     def busy(self) -> bool:
         """True while a sentence is being spoken or waits in the queue."""
+
+    def cancel(self) -> None:
+        """Drop the queued sentences and cut the one being spoken."""
 
 
 class Assessor(Protocol):
@@ -158,14 +161,25 @@ class ExercisePlan:
 
 @dataclass(frozen=True)
 class CoachSettings:
-    programme: tuple[ExercisePlan, ...] = (ExercisePlan("CTK", 5),)
-    patient: str = "anonymous"
-    praise_above: float = 80.0        # KERAAL's threshold for praise
-    replay_below: float = 30.0        # ... and for replaying the demonstration
-    same_error_replay: int = 3        # the same error this many times in a row: replay
+    """The session's rules; ``from_config`` takes them from the [session] section."""
+    programme: tuple[ExercisePlan, ...] = (ExercisePlan("CTK", 3),)
+    patient: str = "patient"
+    praise_threshold: float = 80.0    # KERAAL's threshold for praise
+    replay_threshold: float = 30.0    # ... and for replaying the demonstration
+    same_error_replays: int = 3       # the same error this many times in a row: replay
     absent_after_s: float = 3.0       # no tracked body for this long: the patient has left
-    absence_timeout_s: float = 120.0  # paused for this long: the session ends
-    no_repetition_timeout_s: float = 180.0  # watching without a repetition: the session ends
+    patient_absent_timeout: float = 60.0     # paused for this long: the session ends
+    no_repetition_timeout_s: float = 180.0   # watching without a repetition: the session ends
+
+    @classmethod
+    def from_config(cls, session: Any, **overrides: Any) -> "CoachSettings":
+        """From a ``poppy_coach.config.SessionConfig``."""
+        return cls(programme=tuple(ExercisePlan(e.exercise, e.repetitions)
+                                   for e in session.programme),
+                   patient=session.patient, praise_threshold=session.praise_threshold,
+                   replay_threshold=session.replay_threshold,
+                   same_error_replays=session.same_error_replays,
+                   patient_absent_timeout=session.patient_absent_timeout, **overrides)
 
 
 class State(Enum):
@@ -190,11 +204,11 @@ def choose_feedback(score: float, error_streak: int, has_error: bool,
 
     ``error_streak`` counts the repetitions in a row, this one included, with the same error.
     """
-    if score < settings.replay_below or error_streak >= settings.same_error_replay:
+    if score < settings.replay_threshold or error_streak >= settings.same_error_replays:
         return Feedback.REPLAY
     if has_error:
         return Feedback.ADVICE
-    if score >= settings.praise_above:
+    if score >= settings.praise_threshold:
         return Feedback.PRAISE
     return Feedback.ENCOURAGE
 
@@ -246,6 +260,7 @@ class Coach:
         self._paused_since = 0.0
         self._pause_reason = ""
         self._demo_id = 0
+        self._started = 0.0
 
     # -- inputs ---------------------------------------------------------------------------
 
@@ -285,7 +300,7 @@ class Coach:
                 self._pause("patient_left")
             elif now - self._last_progress > s.no_repetition_timeout_s:
                 self._end("timeout")
-        elif self.state is State.PAUSED and now - self._paused_since > s.absence_timeout_s:
+        elif self.state is State.PAUSED and now - self._paused_since > s.patient_absent_timeout:
             self._end("timeout")
 
     def shutdown(self, reason: str = "shutdown") -> None:
@@ -331,7 +346,7 @@ class Coach:
 
     def _stop_teaching(self) -> None:
         name = self.robot.teach_stop()
-        self.voice.say_phrase("teach_saved")
+        self.voice.say_phrase("teach_saved", move=name)
         self._emit("move_taught", move=name)
         self._set(State.IDLE)
 
@@ -345,7 +360,8 @@ class Coach:
         self._record("session_start", patient=self.settings.patient,
                      programme=[{"exercise": p.exercise, "repetitions": p.repetitions}
                                 for p in self._remaining])
-        self.voice.say_phrase("session_start")
+        self._started = self.clock()
+        self.voice.say_phrase("session_start", count=len(self._remaining))
         self._next_exercise()
 
     def _next_exercise(self) -> None:
@@ -358,7 +374,7 @@ class Coach:
         plan = self._remaining.pop(0)
         self._progress = _ExerciseProgress(plan)
         self._assessor = self.assessor_for(plan.exercise)
-        self.voice.say_phrase(f"intro_{plan.exercise.lower()}")
+        self.voice.say_phrase(f"intro_{plan.exercise.lower()}", repetitions=plan.repetitions)
         for phrase in self.robot.instructions(plan.exercise):
             self.voice.say_phrase(phrase)
         self._record("exercise_start", exercise=plan.exercise, repetitions=plan.repetitions)
@@ -455,7 +471,8 @@ class Coach:
             self.voice.say_phrase("praise")
         p.advised_this_repetition = False
         if left <= 0:
-            self.voice.say_phrase("exercise_summary", count=done, score=round(_mean(p.scores)))
+            self.voice.say_phrase("exercise_summary", count=done, score=round(_mean(p.scores)),
+                                  best=round(max(p.scores)))
             self._record("exercise_end", exercise=p.plan.exercise, repetitions=done,
                          mean_score=_mean(p.scores))
             self._next_exercise()
@@ -487,9 +504,12 @@ class Coach:
             self._done.append(self._progress)
             self._progress = None
         scores = [s for p in self._done for s in p.scores]
+        if reason in ("stopped", "safety", "shutdown", "error"):
+            self.voice.cancel()  # what was still to be said no longer applies
         if reason != "completed":
             self.voice.say_phrase(f"session_{reason}")
-        self.voice.say_phrase("session_summary", count=len(scores), score=round(_mean(scores)))
+        self.voice.say_phrase("session_summary", count=len(scores), score=round(_mean(scores)),
+                              minutes=max(1, round((self.clock() - self._started) / 60)))
         summary = {
             "reason": reason, "detail": detail, "repetitions": len(scores),
             "mean_score": _mean(scores),
