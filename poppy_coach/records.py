@@ -57,14 +57,14 @@ class SessionLog:
     def __init__(self, path: Path, header: dict):
         self.path = path
         self._appender = DurableAppender(path)
-        self._appender.append(_dumps(header))
+        self._appender.append(to_json(header))
 
     def append(self, record: dict) -> None:
         """Write one record (a dict with a "type") durably before returning."""
         if "type" not in record:
             raise ValueError("a session record needs a 'type'")
         line = {"type": record["type"], "time": _now_iso(), **record}
-        self._appender.append(_dumps(line))
+        self._appender.append(to_json(line))
 
     def close(self) -> None:
         self._appender.close()
@@ -235,7 +235,8 @@ def _check_record(obj: dict, path: Path, number: int) -> dict:
     return obj
 
 
-def _dumps(obj: dict) -> str:
+def to_json(obj: dict) -> str:
+    """One line of JSON for a record (numpy values, dataclasses, enums and dates converted)."""
     # NaN (a score that could not be computed) is kept: Python's json reads it back.
     return json.dumps(obj, ensure_ascii=False, default=_jsonable)
 
