@@ -25,7 +25,7 @@ def rms(path):
 @pytest.mark.parametrize("language", ["en", "fr"])
 def test_speech_into_wav_has_the_length_of_speech(tmp_path, language):
     with Voice(language, wav_dir=tmp_path) as voice:
-        text = voice.say_phrase("session_summary", count=9, score=74)
+        text = voice.say_phrase("session_summary", count=9, score=74, minutes=12)
         assert voice.wait_idle(30)
         (utterance,) = voice.history
     assert utterance.spoken and utterance.text == text
@@ -43,7 +43,7 @@ def test_slower_rate_speaks_longer(tmp_path):
     durations = []
     for rate in (130, 260):
         with Voice("en", wav_dir=tmp_path / str(rate), rate=rate) as voice:
-            voice.say_phrase("session_start")
+            voice.say_phrase("session_start", count=3)
             assert voice.wait_idle(30)
             durations.append(wav_duration(voice.history[0].wav))
     assert durations[0] > 1.5 * durations[1]
@@ -100,7 +100,7 @@ def test_unknown_phrase_is_a_clear_error():
 def test_cancel_cuts_the_queue(tmp_path):
     with Voice("en", wav_dir=tmp_path) as voice:
         for _ in range(20):
-            voice.say_phrase("session_start")
+            voice.say_phrase("session_start", count=3)
         voice.cancel()
         assert voice.wait_idle(10)
         assert len(voice.history) < 20
