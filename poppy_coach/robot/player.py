@@ -1,0 +1,71 @@
+"""Replay a move on the robot: gentle approach, faithful timing, speed, mirror, reverse.
+
+Not pypot's MovePlayer, whose duration is len(positions)/framerate (a move sampled slower
+than declared is cut short), which ignores an int play_speed, blocks in start() while it
+goes to the first frame, and leaves the motors stiff. Here the timing is the recorded
+timestamps, start() returns at once, and the handle pauses, resumes and stops.
+"""
+
+from __future__ import annotations
+
+import math
+
+from poppy_coach.robot.motion import PlayHandle, run_approach, run_move
+from poppy_coach.robot.moves import Move
+from poppy_coach.robot.robot import Robot
+
+AFTER = ("hold", "rest")
+
+
+def check_speed(speed: float) -> float:
+    """A speed factor as float: any positive finite int or float (2 == 2.0)."""
+    if isinstance(speed, bool) or not isinstance(speed, (int, float)) \
+            or not math.isfinite(speed) or speed <= 0:
+        raise ValueError(f"speed must be a positive number, not {speed!r}")
+    return float(speed)
+
+
+def check_after(after: str) -> str:
+    if after not in AFTER:
+        raise ValueError(f"after must be one of {', '.join(AFTER)}, not {after!r}")
+    return after
+
+
+def transformed(move: Move, mirror: bool = False, reverse: bool = False) -> Move:
+    if mirror:
+        move = move.mirrored()
+    if reverse:
+        move = move.reversed()
+    return move
+
+
+class MovePlayer:
+    """Plays moves on ``robot``.
+
+    :param approach_speed: degrees/s at most to reach the first frame (default: the robot's).
+    :param after: ``"hold"`` the last posture, or go back to ``"rest"`` when the move ends.
+    :param rate: goal updates per second (default: the robot's).
+    """
+
+    def __init__(self, robot: Robot, *, approach_speed: float | None = None,
+                 after: str = "hold", rate: float | None = None):
+        self.robot = robot
+        self.approach_speed = robot.approach_speed if approach_speed is None else approach_speed
+        self.after = check_after(after)
+        self.rate = rate
+
+    def play(self, move: Move, speed: float = 1.0, *, mirror: bool = False,
+             reverse: bool = False, after: str | None = None) -> PlayHandle:
+        """Start playing; returns at once with the motion's handle."""
+        speed = check_speed(speed)
+        after = check_after(after or self.after)
+        move = transformed(move, mirror, reverse)
+        name = move.meta.get("name", "move")
+
+        def body(h: PlayHandle) -> None:
+            run_approach(h, move.first(), self.approach_speed)
+            run_move(h, move, speed)
+            if after == "rest":
+                run_approach(h, self.robot.rest_posture, self.approach_speed, "rest")
+
+        return self.robot.run_motion(f"play {name}", body, self.rate)

@@ -1,0 +1,177 @@
+"""The safety monitor: motor temperatures, motor errors and the bus, while motors are powered.
+
+KERAAL's rules: a spoken warning from 52 C; at 55 C the exercise stops, the robot goes to a
+safe posture, then compliant; readings of 60 C and more are bus glitches (a Dynamixel at
+60 C would have shut itself down long before), so they are logged and ignored. The robot
+stays refusing motions until every motor is back below the warning threshold.
+
+Bus faults: pypot's error handler raises NotImplementedError for motor status errors
+(overload, overheating...) inside its sync thread, which then dies silently, and only logs
+communication errors. :func:`install_error_handler` replaces it with one that reports
+motor errors to :meth:`Robot.fault`, and the monitor reports a dead sync thread as a lost bus.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from collections.abc import Callable
+
+from poppy_coach.robot.robot import Robot
+
+log = logging.getLogger(__name__)
+
+WARN_AT = 52.0
+STOP_AT = 55.0
+GLITCH_AT = 60.0
+
+
+class SafetyMonitor:
+    """Watches the robot from its own thread.
+
+    :param on_warning: ``on_warning(motor, temperature)``, once per motor each time it
+        reaches ``warn_at`` (for a spoken warning); re-armed below ``warn_at - 2``.
+    :param on_stop: ``on_stop(reason)`` after a safety stop (overheating) or a fault
+        (motor error, bus exception, lost bus) stopped the motion.
+    :param period: seconds between two readings.
+    """
+
+    def __init__(self, robot: Robot,
+                 on_warning: Callable[[str, float], None] | None = None,
+                 on_stop: Callable[[str], None] | None = None, *,
+                 warn_at: float = WARN_AT, stop_at: float = STOP_AT,
+                 glitch_at: float = GLITCH_AT, period: float = 1.0,
+                 safe_posture_timeout: float = 10.0):
+        self.robot = robot
+        self.on_warning = on_warning
+        self.on_stop = on_stop
+        self.warn_at, self.stop_at, self.glitch_at = warn_at, stop_at, glitch_at
+        self.period = period
+        self.safe_posture_timeout = safe_posture_timeout
+        self.temperatures: dict[str, float] = {}  # last plausible reading per motor
+        self.glitches = 0
+        self._warned: set[str] = set()
+        self._bus_lost = False
+        self._stop = threading.Event()
+        self._thread: threading.Thread | None = None
+        robot.add_fault_listener(self._report_stop)
+        robot.safety = self
+
+    def start(self) -> "SafetyMonitor":
+        if self._thread is None:
+            self._thread = threading.Thread(target=self._run, name="safety-monitor",
+                                            daemon=True)
+            self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        self._stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(5.0)
+
+    def _run(self) -> None:
+        while not self._stop.wait(self.period):
+            try:
+                self.check()
+            except Exception:  # the monitor itself must never die
+                log.exception("safety monitor check failed")
+
+    def check(self) -> None:
+        """One round: temperatures, then the bus. Called by the thread (or a test)."""
+        self._check_bus()
+        try:
+            readings = self.robot.temperatures()
+        except Exception as e:
+            self.robot.fault(f"cannot read temperatures: {e}", exc=e)
+            return
+        hot: list[tuple[str, float]] = []
+        for motor, value in readings.items():
+            if value >= self.glitch_at:
+                self.glitches += 1
+                log.warning("implausible temperature %.0f C of %s ignored (bus glitch)",
+                            value, motor)
+                continue
+            self.temperatures[motor] = value
+            if value >= self.stop_at:
+                hot.append((motor, value))
+            elif value >= self.warn_at and motor not in self._warned:
+                self._warned.add(motor)
+                log.warning("motor %s is warm: %.0f C", motor, value)
+                self._call(self.on_warning, motor, value)
+            elif value < self.warn_at - 2:
+                self._warned.discard(motor)
+        if hot and not self.robot.safety_stopped:
+            reason = ", ".join(f"{m} at {v:.0f} C" for m, v in hot)
+            self.robot.safety_stop(f"overheating: {reason}", timeout=self.safe_posture_timeout)
+        elif self.robot.safety_stopped and self.temperatures and \
+                max(self.temperatures.values()) < self.warn_at:
+            self.robot.clear_safety_stop()
+
+    def _check_bus(self) -> None:
+        controllers = getattr(self.robot.pypot, "_controllers", [])
+        dead = [c for c in controllers if getattr(c, "_crashed", False)]
+        if dead and not self._bus_lost:
+            self._bus_lost = True
+            self.robot.fault("the motor bus is lost (pypot's sync loop stopped)")
+
+    def _report_stop(self, reason: str) -> None:
+        self._call(self.on_stop, reason)
+
+    @staticmethod
+    def _call(callback: Callable | None, *args: object) -> None:
+        if callback is None:
+            return
+        try:
+            callback(*args)
+        except Exception:
+            log.exception("safety callback failed")
+
+
+def _motor_error(kind: str) -> Callable[["FaultReportingHandler", object], None]:
+    def handle(self: "FaultReportingHandler", instruction_packet: object) -> None:
+        self.report(f"motor {kind} error reported by the bus ({instruction_packet})", kind)
+    return handle
+
+
+class FaultReportingHandler:
+    """pypot error handler: communication errors logged, motor errors reported as faults.
+
+    Each kind of motor error stops the robot once; pypot reports it at every sync cycle
+    (50 Hz) while it lasts, the repeats are only logged at debug level.
+    """
+
+    def __init__(self, robot: Robot):
+        self.robot = robot
+        self._reported: set[str] = set()
+
+    def report(self, reason: str, kind: str) -> None:
+        if kind in self._reported:
+            log.debug("%s", reason)
+            return
+        self._reported.add(kind)
+        self.robot.fault(reason)
+
+    def handle_timeout(self, error: object) -> None:
+        log.warning("bus timeout: %s", getattr(error, "ids", error))
+
+    def handle_communication_error(self, error: object) -> None:
+        log.warning("bus communication error: %s", getattr(error, "instruction_packet", error))
+
+    handle_input_voltage_error = _motor_error("input voltage")
+    handle_angle_limit_error = _motor_error("angle limit")
+    handle_overheating_error = _motor_error("overheating")
+    handle_range_error = _motor_error("range")
+    handle_checksum_error = _motor_error("checksum")
+    handle_overload_error = _motor_error("overload")
+    handle_instruction_error = _motor_error("instruction")
+
+    def handle_none_error(self, instruction_packet: object) -> None:
+        pass
+
+
+def install_error_handler(robot: Robot) -> None:
+    """Give every pypot bus of ``robot`` a :class:`FaultReportingHandler`."""
+    for c in getattr(robot.pypot, "_controllers", []):
+        io = getattr(c, "io", None)
+        if io is not None and hasattr(io, "_error_handler"):
+            io._error_handler = FaultReportingHandler(robot)
