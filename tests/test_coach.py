@@ -143,7 +143,13 @@ class FakeRecords:
 class FakePublisher:
     def __init__(self, fail=False):
         self.published: list[tuple[str, dict]] = []
+        self.sessions: list[tuple[str, str]] = []
         self.fail = fail
+
+    def begin_session(self, session_id, patient=None):
+        if self.fail:
+            raise RuntimeError("network down")
+        self.sessions.append((session_id, patient))
 
     def publish(self, kind, payload):
         if self.fail:
@@ -324,6 +330,7 @@ def test_whole_programme_praise_advice_summary_and_records():
     assert rig.log.closed
     kinds = [k for k, _ in rig.publisher.published]
     assert kinds == ["repetition"] * 4 + ["session"]
+    assert len(rig.publisher.sessions) == 1 and rig.publisher.sessions[0][1] == "patient"
 
 
 def test_advice_at_the_end_of_the_repetition_when_not_recognised_live():
@@ -591,3 +598,19 @@ def test_settings_from_the_configuration():
                                      praise_threshold=85.0, replay_threshold=25.0,
                                      same_error_replays=2, patient_absent_timeout=90.0,
                                      absent_after_s=1.0)
+
+
+def test_records_written_by_the_real_session_records_read_back(tmp_path):
+    from poppy_coach.records import SessionRecords, read_session
+    rig = Rig()
+    rig.coach.records = SessionRecords(tmp_path)
+    rig.coach.settings = CoachSettings(programme=(ExercisePlan("CTK", 2),), patient="P-01")
+    rig.to_watching()
+    rig.repetition(91.0)
+    rig.repetition(45.0, LEFT_LOW, recognised_live=True)
+    (path,) = SessionRecords(tmp_path).paths("P-01")
+    session = read_session(path)
+    assert session.complete and session.patient == "P-01"
+    assert [r["global_score"] for r in session.repetitions] == [91.0, 45.0]
+    assert session.repetitions[1]["error"]["body_part"] == "left_arm"
+    assert rig.publisher.sessions == [(path.stem, "P-01")]

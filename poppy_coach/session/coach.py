@@ -26,6 +26,7 @@ import time
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from enum import Enum
+from pathlib import Path
 from typing import Any, Callable, Iterable, Protocol
 
 import numpy as np
@@ -93,8 +94,10 @@ class Records(Protocol):
     def open_session(self, patient: str, started: datetime) -> SessionLog: ...
 
 
-class Publisher(Protocol):
-    def publish(self, kind: str, payload: dict) -> None: ...
+class Publisher(Protocol):  # poppy_coach.results_publisher.ResultsPublisher
+    def begin_session(self, session_id: str, patient: str | None = None) -> None: ...
+
+    def publish(self, kind: str, payload: dict) -> object: ...
 
 
 # ---------------------------------------------------------------------------------------
@@ -355,6 +358,12 @@ class Coach:
     def _start_session(self) -> None:
         started = datetime.now(timezone.utc)
         self._log = self.records.open_session(self.settings.patient, started)
+        if self.publisher is not None:
+            # Results are published under the record file's name, so the two match.
+            path = getattr(self._log, "path", None)
+            session_id = Path(path).stem if path else f"{started:%Y-%m-%dT%H%M%SZ}"
+            self._guarded_publish(self.publisher.begin_session, session_id,
+                                  self.settings.patient)
         self._remaining = list(self.settings.programme)
         self._done = []
         self._record("session_start", patient=self.settings.patient,
@@ -545,10 +554,14 @@ class Coach:
             log.exception("could not write the session record %s", kind)
 
     def _publish(self, kind: str, payload: dict) -> None:
+        self._guarded_publish(self.publisher.publish, kind, payload)
+
+    @staticmethod
+    def _guarded_publish(call: Callable, *args: object) -> None:
         try:
-            self.publisher.publish(kind, payload)
+            call(*args)
         except Exception:  # the network is never a reason to stop coaching
-            log.exception("could not publish %s", kind)
+            log.exception("could not publish (%s)", args[0])
 
 
 @dataclass(frozen=True)
