@@ -175,6 +175,7 @@ class Rig:
         self.robot, self.voice, self.records = FakeRobot(), FakeVoice(), FakeRecords()
         self.assessors: list[FakeAssessor] = []
         self.clock = Clock()
+        self.repetitions_done = 0
         self.publisher = publisher or FakePublisher()
         self.coach = Coach(self.robot, self.voice, self._assessor_for, self.records,
                            settings, publisher=self.publisher, clock=self.clock)
@@ -205,7 +206,8 @@ class Rig:
         assert self.coach.state is State.WATCHING
 
     def repetition(self, score, error=None, recognised_live=False):
-        index = len(self.log.lines)
+        index = self.repetitions_done
+        self.repetitions_done += 1
         events = [RepetitionStarted(self.clock.now, index)]
         if recognised_live and error:
             events.append(ErrorRecognised(self.clock.now, error["label"], error["body_part"],
