@@ -1,0 +1,99 @@
+"""The robot as the coach drives it: poppy_coach.robot's parts behind coach.Robot.
+
+A thin adapter: ``demonstrate`` plays an exercise with ExercisePlayer and reports its end
+(PlayHandle has no completion callback, so one small thread waits for it); teaching goes
+through Teacher and saves the move under a dated name. Nothing here raises into the coach:
+a missing exercise or a refused motion is logged and the demonstration counts as done.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from pathlib import Path
+from typing import Callable, Sequence
+
+from poppy_coach.paths import MOTIONS_DIR
+from poppy_coach.robot import ExercisePlayer, MotionError, Robot, Teacher, load_exercise, save_move
+
+log = logging.getLogger(__name__)
+
+
+class CoachRobot:
+    def __init__(self, robot: Robot, motions_dir: str | Path = MOTIONS_DIR, *,
+                 speed: float = 1.0, after: str = "rest",
+                 teach_parts: Sequence[str] = ("both_arms",)):
+        self.robot = robot
+        self.motions_dir = Path(motions_dir)
+        self.speed = speed
+        self.player = ExercisePlayer(robot, self.motions_dir, after=after)
+        self.teach_parts = tuple(teach_parts)
+        self._teacher: Teacher | None = None
+
+    def demonstrate(self, exercise: str, on_cue: Callable[[str], None],
+                    on_done: Callable[[], None]) -> None:
+        try:
+            # The coach speaks the standing instructions itself, before the demonstration.
+            handle = self.player.play(exercise, self.speed, on_cue=on_cue, instructions=False)
+        except Exception as e:  # a missing move file, a safety stop in force
+            log.error("cannot demonstrate %s: %s", exercise, e)
+            on_done()
+            return
+
+        def wait() -> None:
+            handle.wait()
+            on_done()
+
+        threading.Thread(target=wait, name=f"demo-{exercise}", daemon=True).start()
+
+    def instructions(self, exercise: str) -> list[str]:
+        try:
+            return list(load_exercise(exercise, self.motions_dir).instructions)
+        except Exception as e:
+            log.error("no instructions for %s: %s", exercise, e)
+            return []
+
+    def stop(self, wait: float = 0.0) -> None:
+        """Stop the motion at once, then go to the rest posture gently (``wait`` s for it)."""
+        self.robot.stop_motion()
+        if self.robot.safety_stopped:
+            return  # the safety stop has its own way to the safe posture
+        try:
+            handle = self.robot.rest()
+            if wait:
+                handle.wait(wait)
+        except Exception as e:
+            log.error("cannot go to the rest posture: %s", e)
+
+    def rest(self) -> None:
+        if self.robot.motion is not None:
+            return  # a demonstration that ends goes to rest by itself (after="rest")
+        try:
+            self.robot.rest()
+        except Exception as e:
+            log.error("cannot go to the rest posture: %s", e)
+
+    def teach_start(self) -> None:
+        try:
+            self._teacher = Teacher(self.robot, self.teach_parts).start()
+        except Exception as e:
+            log.error("cannot start teaching: %s", e)
+            self._teacher = None
+
+    def teach_stop(self) -> str:
+        """Save what was taught as ``taught-<date>``; "" when nothing was recorded."""
+        teacher, self._teacher = self._teacher, None
+        if teacher is None:
+            return ""
+        try:
+            move = teacher.stop()
+        except MotionError as e:
+            log.warning("nothing taught: %s", e)
+            return ""
+        except Exception as e:
+            log.error("teaching failed: %s", e)
+            return ""
+        name = f"taught-{time.strftime('%Y%m%d-%H%M%S')}"
+        save_move(move, name, self.motions_dir)
+        return name
