@@ -1,9 +1,171 @@
-"""Commands of the robot area."""
+"""Commands of the robot area: teach, play, import-keraal, motions."""
 
 from __future__ import annotations
 
 import argparse
+import math
+import sys
+import threading
+from pathlib import Path
+
+PARTS = ("head", "trunk", "left_arm", "right_arm", "both_arms")  # as poppy_coach.robot.parts
+
+
+def _speed(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value) or value <= 0:
+        raise argparse.ArgumentTypeError(f"speed must be a positive number, not {text!r}")
+    return value
+
+
+def _robot_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--simulator", choices=["dummy"], help="use pypot's dummy simulator")
+    p.add_argument("--port", default="auto", help="serial port of the motor bus (default auto)")
+    p.add_argument("--wrists", action="store_true",
+                   help="the robot has the KERAAL wrist motors (ids 45, 46, 55, 56)")
+    _dir_option(p)
+
+
+def _dir_option(p: argparse.ArgumentParser) -> None:
+    from poppy_coach.paths import MOTIONS_DIR
+    p.add_argument("--motions-dir", type=Path, default=MOTIONS_DIR,
+                   help=f"where moves and exercises live (default {MOTIONS_DIR})")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add this area's commands to the parser."""
+    p = commands.add_parser("teach", help="record a move by moving the robot by hand")
+    p.add_argument("name", help="saved as <motions-dir>/NAME.json (the old one kept)")
+    p.add_argument("--parts", nargs="+", choices=PARTS, default=["both_arms"],
+                   help="body parts made compliant and recorded (default both_arms)")
+    p.add_argument("--rate", type=_speed, default=50.0, help="samples per second (default 50)")
+    p.add_argument("--idle-stop", type=float, default=3.0,
+                   help="stop after this many seconds without motion (default 3)")
+    p.add_argument("--max-duration", type=float, default=120.0,
+                   help="stop after this many seconds in any case (default 120)")
+    _robot_options(p)
+    p.set_defaults(run=teach)
+
+    p = commands.add_parser("play", help="play a move or an exercise on the robot")
+    p.add_argument("name", help="a move (NAME.json) or an exercise (NAME.exercise.json)")
+    p.add_argument("--speed", type=_speed, default=1.0, help="speed factor (default 1)")
+    p.add_argument("--mirror", action="store_true", help="swap left and right")
+    p.add_argument("--reverse", action="store_true", help="play backwards")
+    p.add_argument("--after", choices=["hold", "rest"],
+                   help="hold the last posture or go to rest (default: hold for a move, "
+                        "rest for an exercise)")
+    p.add_argument("--lang", choices=["en", "fr"], default="en", help="language of the cues")
+    _robot_options(p)
+    p.set_defaults(run=play)
+
+    p = commands.add_parser("import-keraal",
+                            help="import the KERAAL robot's moves and exercises")
+    p.add_argument("dir", type=Path, help="a directory with mov/ and exo/ (KERAAL poppy data)")
+    _dir_option(p)
+    p.set_defaults(run=import_keraal)
+
+    p = commands.add_parser("motions", help="list moves and exercises with their durations")
+    _dir_option(p)
+    p.set_defaults(run=motions)
+
+
+def _open(args: argparse.Namespace):
+    from poppy_coach.robot import open_robot
+    return open_robot(args.simulator, port=args.port, wrists=args.wrists)
+
+
+def _robot_failure(e: Exception) -> int:
+    print(f"poppy-coach: robot: {e}", file=sys.stderr)
+    return 1
+
+
+def teach(args: argparse.Namespace) -> int:
+    from poppy_coach.robot import RobotBusy, RobotError, Teacher, save_move
+    from poppy_coach.robot.moves import check_name
+    check_name(args.name)
+    try:
+        robot = _open(args)
+    except RobotError as e:
+        return _robot_failure(e)
+    try:
+        teacher = Teacher(robot, args.parts, rate=args.rate, idle_stop=args.idle_stop,
+                          max_duration=args.max_duration).start()
+        print(f"Move the robot's {', '.join(args.parts)} now; recording stops after "
+              f"{args.idle_stop:g} s without motion" +
+              (" or when you press Enter." if sys.stdin.isatty() else "."))
+        enter = threading.Event()
+        if sys.stdin.isatty():
+            threading.Thread(target=lambda: (sys.stdin.readline(), enter.set()),
+                             daemon=True).start()
+        while not teacher.wait(0.1) and not enter.is_set():
+            pass
+        move = teacher.stop()
+        path = save_move(move, args.name, args.motions_dir)
+        print(f"saved {path}: {move.duration:.2f} s, {len(move.times)} samples")
+        return 0
+    except (RobotError, RobotBusy) as e:
+        return _robot_failure(e)
+    finally:
+        robot.close()
+
+
+def play(args: argparse.Namespace) -> int:
+    from poppy_coach.phrases import PhraseBook
+    from poppy_coach.robot import ExercisePlayer, MovePlayer, RobotBusy, RobotError, load_move
+    from poppy_coach.robot.exercise import exercise_path, load_exercise
+    is_exercise = exercise_path(args.name, args.motions_dir).exists()
+    if is_exercise:
+        exercise = load_exercise(args.name, args.motions_dir)
+        book = PhraseBook.load(args.lang)
+    else:
+        move = load_move(args.name, args.motions_dir)
+    try:
+        robot = _open(args)
+    except RobotError as e:
+        return _robot_failure(e)
+    try:
+        if is_exercise:
+            def say(phrase: str) -> None:
+                print(f"  [{phrase}] {book.text(phrase) if phrase in book else ''}")
+            player = ExercisePlayer(robot, args.motions_dir, after=args.after or "rest")
+            handle = player.play(exercise, args.speed, on_cue=say, mirror=args.mirror,
+                                 reverse=args.reverse)
+        else:
+            handle = MovePlayer(robot, after=args.after or "hold").play(
+                move, args.speed, mirror=args.mirror, reverse=args.reverse)
+        try:
+            while not handle.wait(0.2):
+                pass
+        except KeyboardInterrupt:
+            handle.stop()
+            handle.wait(2.0)
+            print("stopped")
+            return 130
+        if handle.error is not None:
+            return _robot_failure(handle.error)
+        print(f"played {args.name}")
+        return 0
+    except (RobotError, RobotBusy) as e:
+        return _robot_failure(e)
+    finally:
+        robot.close()
+
+
+def import_keraal(args: argparse.Namespace) -> int:
+    from poppy_coach.robot.keraal_import import import_keraal as run
+    for path in run(args.dir, args.motions_dir):
+        print(path)
+    return 0
+
+
+def motions(args: argparse.Namespace) -> int:
+    from poppy_coach.robot.motions_list import list_motions
+    rows = list_motions(args.motions_dir)
+    if not rows:
+        print(f"no moves or exercises in {args.motions_dir}")
+    for kind, name, duration, detail in rows:
+        print(f"{kind:<9} {name:<24} {duration:7.2f} s  {detail}")
+    return 0
