@@ -1,0 +1,42 @@
+"""What every skeleton source gives the host: captures of bodies in the Kinect v2 joint set."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterator, Protocol
+
+import numpy as np
+
+from poppy_coach.analysis.orientation import fill_missing_orientations
+from poppy_coach.link.wire import Body
+
+
+@dataclass(frozen=True, eq=False)
+class Capture:
+    """The bodies seen at one instant; ``time`` in seconds on the source's clock."""
+
+    time: float
+    bodies: tuple[Body, ...]
+
+
+class Source(Protocol):
+    """A skeleton source. ``live`` sources deliver at the sensor's pace; the host paces the
+    others (recordings) by their capture times."""
+
+    name: str
+    live: bool
+
+    def captures(self) -> Iterator[Capture]: ...
+
+    def close(self) -> None: ...
+
+
+def body_from_positions(body_id: int, positions: np.ndarray, tracking: np.ndarray,
+                        orientations: np.ndarray | None = None) -> Body:
+    """A Body whose missing quaternions (zero, or all of them when None) are derived from
+    the positions with Kinect v2's convention."""
+    positions = np.asarray(positions, dtype=float)
+    if orientations is None:
+        orientations = np.zeros(positions.shape[:-1] + (4,))
+    filled, _ = fill_missing_orientations(positions[None], np.asarray(orientations)[None])
+    return Body(body_id, positions, filled[0], np.asarray(tracking, dtype=np.uint8))

@@ -1,0 +1,55 @@
+"""Replay of recording files (KERAAL, KIMORE, native, KERAAL's BlazePose JSON)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Iterator, Sequence
+
+from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.link.sources.base import Capture
+from poppy_coach.link.wire import Body
+from poppy_coach.recordings import read_recording
+
+RECORDED_BODY_ID = 1  # the recordings hold one person
+
+
+def read_any(path: str | Path) -> Recording:
+    """A recording file of any supported format, BlazePose JSON included."""
+    from poppy_coach.link.sources.blazepose import is_blazepose, read_blazepose
+
+    return read_blazepose(path) if is_blazepose(path) else read_recording(path)
+
+
+class RecordingSource:
+    """The frames of one or more recordings in a row, optionally looped.
+
+    Capture times continue across files and loops (one median frame period between them),
+    so the stream's times always increase, as a live sensor's do.
+    """
+
+    live = False
+
+    def __init__(self, recordings: Sequence[Recording], *, loop: bool = False):
+        if not recordings:
+            raise ValueError("no recording to replay")
+        self.recordings = list(recordings)
+        self.loop = loop
+        self.name = ", ".join(r.source for r in self.recordings)
+
+    @classmethod
+    def from_files(cls, paths: Sequence[str | Path], *, loop: bool = False) -> "RecordingSource":
+        return cls([read_any(p) for p in paths], loop=loop)
+
+    def captures(self) -> Iterator[Capture]:
+        offset = 0.0
+        while True:
+            for rec in self.recordings:
+                for t, p, q, s in zip(rec.timestamps, rec.positions, rec.orientations,
+                                      rec.tracking):
+                    yield Capture(offset + float(t), (Body(RECORDED_BODY_ID, p, q, s),))
+                offset += rec.duration + 1.0 / rec.frame_rate
+            if not self.loop:
+                return
+
+    def close(self) -> None:
+        pass

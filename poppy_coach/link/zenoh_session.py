@@ -1,0 +1,79 @@
+"""Zenoh sessions from the link configuration, and the project's key expressions.
+
+Peer mode with explicit endpoints and multicast scouting off by default: it works on any
+network (clinic Wi-Fi often blocks multicast) and nothing answers that was not asked for.
+Every key is namespaced ``poppy-coach/<site>/<robot>/...`` so that several robots share a
+network without hearing each other.
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+
+import zenoh
+
+from poppy_coach.config import LinkConfig
+from poppy_coach.errors import ConfigError
+
+PREFIX = "poppy-coach"
+_FORBIDDEN = set("/*$?#@ ")
+
+
+def _name(value: str, what: str) -> str:
+    if not value or _FORBIDDEN & set(value):
+        raise ConfigError(None, f"{what} {value!r} must be non-empty, without any of "
+                                f"{''.join(sorted(_FORBIDDEN))!r}", where=f"link.{what}")
+    return value
+
+
+def skeleton_key(site: str, robot: str) -> str:
+    """Where the host publishes skeleton frames."""
+    return f"{PREFIX}/{_name(site, 'site')}/{_name(robot, 'robot')}/skeleton"
+
+
+def host_token_key(site: str, robot: str, host_id: str) -> str:
+    """The liveliness token of one host process (``host_id``: its zenoh session id)."""
+    return f"{PREFIX}/{_name(site, 'site')}/{_name(robot, 'robot')}/host/{host_id}"
+
+
+def host_token_pattern(site: str, robot: str) -> str:
+    """Matches the liveliness tokens of every host of this robot."""
+    return f"{PREFIX}/{_name(site, 'site')}/{_name(robot, 'robot')}/host/*"
+
+
+def zenoh_config(link: LinkConfig, *, lease: float | None = None) -> zenoh.Config:
+    """The zenoh configuration of ``link``; ``lease`` (s) is how soon peers notice this
+    session frozen (zenoh's default is 10 s; the Kinect host uses link.host_lease)."""
+    config = zenoh.Config()
+    config.insert_json5("mode", json.dumps(link.mode))
+    config.insert_json5("connect/endpoints", json.dumps(list(link.connect)))
+    config.insert_json5("listen/endpoints", json.dumps(list(link.listen)))
+    config.insert_json5("scouting/multicast/enabled", json.dumps(bool(link.scouting)))
+    if lease is not None:
+        config.insert_json5("transport/link/tx/lease", str(int(lease * 1000)))
+    return config
+
+
+def open_session(link: LinkConfig, *, lease: float | None = None) -> zenoh.Session:
+    """Open a zenoh session; the caller closes it (``session.close()``)."""
+    try:
+        return zenoh.open(zenoh_config(link, lease=lease))
+    except zenoh.ZError as e:
+        where = ", ".join(list(link.listen) + list(link.connect)) or "no endpoint"
+        raise ConfigError(None, f"cannot open the zenoh session: {e}", where=where) from None
+
+
+def free_tcp_port() -> int:
+    """A TCP port on 127.0.0.1 free at the time of the call (for tests and benchmarks)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def loopback_link(port: int, *, listen: bool, site: str = "test", robot: str = "poppy"
+                  ) -> LinkConfig:
+    """A peer on tcp/127.0.0.1:port that listens there (``listen``) or connects to it."""
+    endpoint = [f"tcp/127.0.0.1:{port}"]
+    return LinkConfig(mode="peer", connect=[] if listen else endpoint,
+                      listen=endpoint if listen else [], scouting=False, site=site, robot=robot)
