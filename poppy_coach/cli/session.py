@@ -65,12 +65,13 @@ def _run_report(args: argparse.Namespace) -> int:
     from poppy_coach.config import load_config
     from poppy_coach.report import write_report
 
-    inputs = [Path(p) for p in args.inputs]
-    if not inputs or args.out is None:
-        data_dir = Path(load_config(args.config).records.data_dir)
-        inputs = inputs or [data_dir]
+    config = load_config(args.config)
+    data_dir = Path(config.records.data_dir)
+    inputs = [Path(p) for p in args.inputs] or [data_dir]
     out = Path(args.out) if args.out else data_dir / "report"
-    result = write_report(inputs, out, patient=args.patient, charts=not args.no_charts)
+    result = write_report(inputs, out, patient=args.patient, charts=not args.no_charts,
+                          praise=config.session.praise_threshold,
+                          replay=config.session.replay_threshold)
     print(f"report: {result.html}")
     if not result.charts:
         print("(no charts: install the 'report' extra, pip install 'poppy-coach[report]')")
