@@ -53,11 +53,26 @@ class PressHandlers:
     def __init__(self, on_press: Callable[[PressKind], Any] | None = None, *,
                  on_short: Callable[[], Any] | None = None,
                  on_long: Callable[[], Any] | None = None,
-                 on_very_long: Callable[[], Any] | None = None):
+                 on_very_long: Callable[[], Any] | None = None,
+                 on_remote: Callable[[str], Any] | None = None):
         self.on_press = on_press
         self.on_short = on_short
         self.on_long = on_long
         self.on_very_long = on_very_long
+        # A remote "start" must not stop a running session as a short press would: with
+        # ``on_remote`` the commands "start", "teach", "stop" reach it as they were sent.
+        self.on_remote = on_remote
+
+    def remote(self, command: str) -> None:
+        """A command from a remote control: "start", "teach", "stop", or a press kind."""
+        if self.on_remote is not None and command in ("start", "teach", "stop"):
+            log.info("remote command %s", command)
+            try:
+                self.on_remote(command)
+            except Exception:
+                log.exception("remote command callback failed")
+        else:
+            self(REMOTE_COMMANDS[command], source="remote")
 
     def __call__(self, kind: PressKind, source: str = "button") -> None:
         log.info("%s press (%s)", kind.value, source)
@@ -161,7 +176,9 @@ class SessionButton:
 
 
 class RemoteControl:
-    """Presses sent on a zenoh key: payload "start", "teach" or "stop" (or a press kind).
+    """Commands sent on a zenoh key: payload "start", "teach" or "stop" (or a press kind).
+
+    They reach ``handlers.on_remote`` when it is set, else the press they stand for.
 
     ``session`` is an open zenoh session owned by the caller; close() only undeclares the
     subscriber. Unknown payloads are logged and ignored.
@@ -178,12 +195,11 @@ class RemoteControl:
             command = sample.payload.to_string().strip().lower()
         except Exception:
             command = None
-        kind = REMOTE_COMMANDS.get(command) if command is not None else None
-        if kind is None:
+        if command not in REMOTE_COMMANDS:
             log.warning("%s: ignored remote command %r (expected start, teach or stop)",
                         sample.key_expr, command)
             return
-        self.handlers(kind, source="remote")
+        self.handlers.remote(command)
 
     def close(self) -> None:
         if self._subscriber is not None:

@@ -127,6 +127,14 @@ def test_remote_control_over_zenoh():
         session.close()
 
 
+def test_remote_commands_reach_on_remote_when_given():
+    presses, commands = [], []
+    handlers = PressHandlers(presses.append, on_remote=commands.append)
+    for command in ("start", "stop", "teach", "long"):
+        handlers.remote(command)
+    assert commands == ["start", "stop", "teach"] and presses == [PressKind.LONG]
+
+
 def test_keyboard_from_a_pipe():
     read_fd, write_fd = os.pipe()
     recorder = Recorder()
