@@ -14,6 +14,7 @@ setup(
         "numpy>=1.24",
         "scipy>=1.14",
         "scikit-learn>=1.3",
+        "threadpoolctl>=3.5",
         "tomli-w>=1.0",
     ],
     extras_require={
