@@ -146,3 +146,16 @@ def test_config_command(tmp_path, capsys):
     assert main(["config", "--config", str(bad)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "link.robot" in err[0] and "voice.rate" in err[1]
+
+
+def test_documentation_lists_every_key_with_its_default():
+    from poppy_coach.paths import PROJECT_DIR
+
+    doc = (PROJECT_DIR / "docs" / "configuration.md").read_text(encoding="utf-8")
+    for name, section in cfg.SECTIONS.items():
+        assert f"### [{name}]" in doc
+        for f in dataclasses.fields(section):
+            if f.name == "programme":
+                continue
+            assert f"| `{f.name}` | `{cfg._toml_value(cfg._default(f))}` |" in doc, \
+                f"{name}.{f.name}"
