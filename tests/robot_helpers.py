@@ -1,0 +1,91 @@
+"""Shared helpers of the robot tests: a dummy robot, hands that move it, a position sampler."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pytest
+
+
+@pytest.fixture
+def robot():
+    from poppy_coach.robot import open_robot
+    r = open_robot("dummy", monitor_period=0.05, approach_speed=200.0, rate=100.0)
+    yield r
+    r.close()
+
+
+def place(robot, motor: str, position: float) -> None:
+    """Put a dummy motor at ``position`` as a hand would: present and goal both there.
+
+    pypot's dummy moves present_position towards goal_position; raw register values are
+    (position + offset), negated for an indirect motor.
+    """
+    m = robot.pypot.__getattribute__(motor)
+    raw = position + m.offset
+    raw = raw if m.direct else -raw
+    m.__dict__["goal_position"] = raw
+    m.__dict__["present_position"] = raw
+
+
+class Hands(threading.Thread):
+    """Drives dummy motors along ``trajectory(t) -> {motor: degrees}`` (t from start)."""
+
+    def __init__(self, robot, trajectory: Callable[[float], dict[str, float]],
+                 duration: float, rate: float = 200.0):
+        super().__init__(daemon=True)
+        self.robot, self.trajectory, self.duration, self.rate = robot, trajectory, duration, rate
+        self.t0 = 0.0
+
+    def run(self) -> None:
+        self.t0 = time.monotonic()
+        while (t := time.monotonic() - self.t0) < self.duration:
+            for motor, value in self.trajectory(t).items():
+                place(self.robot, motor, value)
+            time.sleep(1.0 / self.rate)
+
+
+class Sampler(threading.Thread):
+    """Records (monotonic time, present positions) of some motors until stopped."""
+
+    def __init__(self, robot, motors: list[str], rate: float = 250.0):
+        super().__init__(daemon=True)
+        self.robot, self.motors, self.rate = robot, motors, rate
+        self.times: list[float] = []
+        self.rows: list[list[float]] = []
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.is_set():
+            pos = self.robot.positions(self.motors)
+            self.times.append(time.monotonic())
+            self.rows.append([pos[m] for m in self.motors])
+            time.sleep(1.0 / self.rate)
+
+    def finish(self) -> tuple[np.ndarray, np.ndarray]:
+        self._halt.set()
+        self.join()
+        return np.array(self.times), np.array(self.rows)
+
+
+def smooth_step(t: float, start: float, length: float) -> float:
+    """0 before ``start``, 1 after ``start + length``, a half cosine between."""
+    x = min(max((t - start) / length, 0.0), 1.0)
+    return (1.0 - np.cos(np.pi * x)) / 2.0
+
+
+def best_shift_error(times: np.ndarray, expected: np.ndarray, measured_t: np.ndarray,
+                     measured: np.ndarray, max_shift: float) -> tuple[float, float]:
+    """(shift, max abs error): the shift in [-max_shift, max_shift] that best lines the
+    measured samples up with the expected ones, and the worst error left at any sample."""
+    best = (0.0, np.inf)
+    for shift in np.linspace(-max_shift, max_shift, 81):
+        got = np.column_stack([np.interp(times + shift, measured_t, measured[:, j])
+                               for j in range(measured.shape[1])])
+        err = float(np.max(np.abs(got - expected)))
+        if err < best[1]:
+            best = (float(shift), err)
+    return best
