@@ -501,7 +501,13 @@ def test_remote_start_and_commands_out_of_place():
     rig.coach.handle(Remote("start"))
     assert rig.coach.state is State.INTRODUCING
     rig.coach.handle(Remote("start"))  # already running: ignored
+    rig.coach.handle(Remote("teach"))
     assert rig.coach.state is State.INTRODUCING and len(rig.records.logs) == 1
+    rig.coach.handle(Remote("stop"))
+    rig.coach.handle(Remote("teach"))
+    assert rig.coach.state is State.TEACHING
+    rig.coach.handle(Remote("stop"))
+    assert rig.coach.state is State.IDLE and rig.robot.calls[-1] == "teach_stop"
 
 
 def test_shutdown_ends_the_session_and_idle_shutdown_does_nothing():

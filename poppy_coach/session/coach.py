@@ -111,7 +111,7 @@ class Press:
 
 @dataclass(frozen=True)
 class Remote:
-    """A command from the remote control (zenoh key or keyboard): "start" or "stop"."""
+    """A command from the remote control (a zenoh key): "start", "teach" or "stop"."""
     command: str
 
 
@@ -334,6 +334,8 @@ class Coach:
     def _on_remote(self, command: str) -> None:
         if command == "start" and self.state is State.IDLE:
             self._start_session()
+        elif command == "teach" and self.state is State.IDLE:
+            self._start_teaching()
         elif command == "stop":
             if self.state is State.TEACHING:
                 self._stop_teaching()

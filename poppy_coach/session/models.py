@@ -1,0 +1,38 @@
+"""The exercise models the coach assesses with, loaded once at start-up.
+
+Every exercise of the programme needs ``<models_dir>/<EXERCISE>.npz`` (``poppy-coach learn``
+writes them); a missing or bad one stops the start-up with the ModelError naming it, rather
+than failing in the middle of a patient's session. Each exercise of a session gets a fresh
+LiveAssessor over the shared, read-only model.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+from typing import Callable, Iterable
+
+from poppy_coach.paths import MODELS_DIR
+
+log = logging.getLogger(__name__)
+
+
+def model_path(exercise: str, models_dir: str | Path = MODELS_DIR) -> Path:
+    return Path(models_dir) / f"{exercise}.npz"
+
+
+def assessor_factory(exercises: Iterable[str], language: str,
+                     models_dir: str | Path = MODELS_DIR) -> Callable[[str], object]:
+    """Load the model of each exercise; returns ``exercise -> new LiveAssessor``."""
+    from poppy_coach.analysis.live import LiveAssessor
+    from poppy_coach.analysis.model import ExerciseModel
+
+    models = {}
+    for exercise in dict.fromkeys(exercises):
+        models[exercise] = ExerciseModel.load(model_path(exercise, models_dir), exercise)
+        log.info("model of %s loaded", exercise)
+
+    def assessor_for(exercise: str) -> LiveAssessor:
+        return LiveAssessor(models[exercise], language=language)
+
+    return assessor_for

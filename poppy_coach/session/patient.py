@@ -1,0 +1,69 @@
+"""A simulated patient for the demo and the tests: real KERAAL recordings, played on cue.
+
+A skeleton source (for ``link.host.Host``) that sits still in front of the sensor (the
+first frame of its next repetition, repeated) until the coach says it is the patient's
+turn, then performs one recorded repetition, rests a moment, and performs the next while
+the coach keeps watching. Capture times advance at the recordings' own rate (20 Hz for
+KERAAL) whatever ``speed`` is; ``speed`` only shortens the wall-clock wait between frames.
+"""
+
+from __future__ import annotations
+
+import threading
+from typing import Callable, Iterator, Sequence
+
+from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.link.sources.base import Capture
+from poppy_coach.link.wire import Body
+
+PATIENT_BODY_ID = 7
+
+
+class SimulatedPatient:
+    live = True  # the source paces itself (it must react to the coach between frames)
+
+    def __init__(self, repetitions: Sequence[Recording], turn: Callable[[], bool], *,
+                 speed: float = 1.0, rest_seconds: float = 1.5, frame_rate: float = 20.0):
+        if not repetitions:
+            raise ValueError("the simulated patient needs at least one recording")
+        self.repetitions = list(repetitions)
+        self.turn = turn  # True while the coach watches the patient
+        self.speed = float(speed)
+        self.rest_seconds = rest_seconds
+        self.frame_rate = frame_rate
+        self.name = f"simulated patient ({len(self.repetitions)} recordings)"
+        self.performed: list[str] = []  # sources of the repetitions done, in order
+        self._stop = threading.Event()
+
+    def captures(self) -> Iterator[Capture]:
+        t = 0.0
+        dt = 1.0 / self.frame_rate
+        n = 0
+        while not self._stop.is_set():
+            rec = self.repetitions[n % len(self.repetitions)]
+            still = _frame(rec, 0)
+            while not self.turn():  # waiting, in view, still
+                yield Capture(t, (still,))
+                t += dt
+                if self._stop.wait(dt / self.speed):
+                    return
+            self.performed.append(rec.source)
+            for i in range(len(rec.timestamps)):
+                yield Capture(t, (_frame(rec, i),))
+                t += dt
+                if self._stop.wait(dt / self.speed):
+                    return
+            end = _frame(rec, len(rec.timestamps) - 1)
+            for _ in range(round(self.rest_seconds * self.frame_rate)):  # rest after it
+                yield Capture(t, (end,))
+                t += dt
+                if self._stop.wait(dt / self.speed):
+                    return
+            n += 1
+
+    def close(self) -> None:
+        self._stop.set()
+
+
+def _frame(rec: Recording, i: int) -> Body:
+    return Body(PATIENT_BODY_ID, rec.positions[i], rec.orientations[i], rec.tracking[i])

@@ -1,0 +1,218 @@
+"""``poppy-coach serve``: the coach as a headless systemd service on the robot's board.
+
+Start-up opens, in order, the voice, the records, the robot (with its safety monitor), the
+zenoh session with the skeleton receiver and the results publisher, the exercise models,
+then the button, the remote control and the keyboard; then READY=1. The main loop runs the
+coach (``CoachRunner.step``) and pings the watchdog. SIGTERM or SIGINT: STOPPING=1, the
+session ends cleanly (motion stopped, records closed), everything is closed, exit 0.
+
+A part that fails while running never takes the process down: callbacks post to the
+runner, which logs any error and ends the session safely. Start-up failures (no robot, a
+bad configuration, a missing model) exit non-zero with one clear line, and systemd's
+Restart=on-failure tries again.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+from typing import Any, Callable
+
+from poppy_coach.config import Config
+from poppy_coach.session.coach import (Coach, CoachSettings, Frame, HostBack, HostLost, Press,
+                                       Remote, SafetyStop, State)
+from poppy_coach.session.notify import SystemdNotifier
+from poppy_coach.session.runner import CoachRunner
+
+log = logging.getLogger(__name__)
+
+LOOP_PERIOD = 0.05  # seconds: how often the coach checks its clock and the watchdog is fed
+VOICE_GRACE = 1.5  # seconds the last sentence may take when the service stops
+
+
+class CoachService:
+    """Everything the robot runs, composed. ``start``, ``run`` until ``stop`` is set, ``close``.
+
+    ``pin_factory`` (gpiozero; MockFactory in the demo), ``voice`` (an already built Voice),
+    ``settings`` (instead of those of config.session) and ``keyboard`` (read presses from a
+    terminal) let the demo and the tests compose the same service.
+    """
+
+    def __init__(self, config: Config, *, notifier: SystemdNotifier | None = None,
+                 pin_factory: Any = None, voice: Any = None,
+                 settings: CoachSettings | None = None, keyboard: bool = True):
+        self.config = config
+        self.notifier = notifier or SystemdNotifier()
+        self.pin_factory = pin_factory
+        self.settings = settings or CoachSettings.from_config(config.session)
+        self.keyboard = keyboard
+        self.runner = CoachRunner()
+        self.voice = voice
+        self.zenoh = None
+        self.robot = None
+        self.receiver = None
+        self.publisher = None
+        self.button = None
+        self._closers: list[tuple[str, Callable[[], Any]]] = []
+
+    @property
+    def coach(self) -> Coach:
+        return self.runner.coach
+
+    # -- start-up -------------------------------------------------------------------------
+
+    def start(self) -> None:
+        from poppy_coach.records import SessionRecords
+        from poppy_coach.voice import Voice
+
+        cfg = self.config
+        if self.voice is None:
+            self.voice = Voice.from_config(cfg)
+            self._closers.append(("voice", self.voice.close))
+        if self.voice.mute:
+            log.warning("the robot is mute: %s", self.voice.mute_reason)
+        records = SessionRecords(cfg.records.data_dir, robot=cfg.link.robot)
+        self.robot = self._open_robot()
+        self._open_link()
+        assessor_for = self._load_models()
+        self._open_controls()
+
+        from poppy_coach.session.robot_adapter import CoachRobot
+        coach_robot = CoachRobot(self.robot, speed=cfg.robot.speed, after=cfg.robot.after_play)
+        self.runner.coach = Coach(coach_robot, self.voice, assessor_for, records,
+                                  self.settings, publisher=self.publisher,
+                                  post=self.runner.post)
+        if self.voice.mute:
+            log.info("mute notice: %s", self.voice.phrases.text(
+                "mute_notice", reason=self.voice.mute_reason))
+        else:
+            self.voice.say_phrase("ready")
+        self.notifier.ready(f"ready: {len(self.settings.programme)} exercises, "
+                            f"robot {'dummy' if self.robot.simulated else 'real'}")
+        log.info("ready")
+
+    def _open_robot(self) -> Any:
+        from poppy_coach.robot import open_robot
+
+        r = self.config.robot
+        robot = open_robot(r.simulator, port=r.port or "auto", wrists=r.wrist_motors,
+                           rest_posture=r.rest_posture or None,
+                           on_warning=self._on_motor_warning,
+                           on_stop=lambda reason: self.runner.post(SafetyStop(reason)))
+        self._closers.append(("robot", robot.close))
+        return robot
+
+    def _on_motor_warning(self, motor: str, temperature: float) -> None:
+        log.warning("motor %s warm (%.0f C)", motor, temperature)
+        try:
+            self.voice.say_phrase("motor_warm", motor=motor, temperature=round(temperature))
+        except Exception:  # a phrase missing from the dictionary: the log line says it
+            log.debug("no motor_warm phrase")
+
+    def _open_link(self) -> None:
+        from poppy_coach.link.receiver import Receiver
+        from poppy_coach.results_publisher import ResultsPublisher
+
+        link = self.config.link
+        post = self.runner.post
+        self.receiver = Receiver(
+            link, on_frame=lambda f: post(Frame(f.capture_time, f.positions, f.orientations,
+                                                f.tracking)),
+            on_host_lost=lambda: post(HostLost()), on_host_back=lambda: post(HostBack()))
+        self.receiver.start()
+        self._closers.append(("receiver", self.receiver.close))
+        # One zenoh session per process, so that it listens on link.listen once: the
+        # receiver opens it, and the remote control and the results use it too. (Receiver
+        # has no public accessor for it; the receiver closes it.)
+        self.zenoh = self.receiver._session
+        if self.config.records.publish:
+            self.publisher = ResultsPublisher(self.zenoh, link.site, link.robot)
+
+    def _load_models(self) -> Callable[[str], Any]:
+        from poppy_coach.session.models import assessor_factory
+
+        return assessor_factory([p.exercise for p in self.settings.programme],
+                                self.config.session.language)
+
+    def _open_controls(self) -> None:
+        from poppy_coach.button import (KeyboardControl, PressHandlers, RemoteControl,
+                                        SessionButton, control_key)
+
+        post = self.runner.post
+        handlers = PressHandlers(on_press=lambda kind: post(Press(kind.value)),
+                                 on_remote=lambda command: post(Remote(command)))
+        try:
+            self.button = SessionButton.from_config(self.config.button, handlers,
+                                                    pin_factory=self.pin_factory)
+            self._closers.append(("button", self.button.close))
+        except Exception as e:  # no GPIO here (a PC), or gpiozero missing: remote only
+            log.warning("no session button (%s): use the remote control or the keyboard", e)
+        if self.config.button.remote:
+            link = self.config.link
+            remote = RemoteControl(self.zenoh, control_key(link.site, link.robot), handlers)
+            self._closers.append(("remote control", remote.close))
+        if self.keyboard:
+            keyboard = KeyboardControl(handlers)
+            self._closers.append(("keyboard", keyboard.close))
+
+    # -- running --------------------------------------------------------------------------
+
+    def run(self, stop: threading.Event, *, until_idle: bool = False) -> None:
+        """Run the coach until ``stop`` is set (or, with ``until_idle``, a session is over)."""
+        started = False
+        while not stop.is_set():
+            self.runner.step(LOOP_PERIOD)
+            self.notifier.watchdog()
+            if until_idle:
+                started = started or self.coach.state is not State.IDLE
+                if started and self.coach.state is State.IDLE:
+                    return
+
+    def close(self) -> None:
+        """End the session cleanly and close every part, newest first. Never raises."""
+        self.notifier.stopping()
+        if self.runner.coach is not None:
+            try:
+                self.runner.drain()  # what the parts posted last (a record to write)
+                self.coach.shutdown()
+            except Exception:
+                log.exception("could not end the session cleanly")
+        if self.voice is not None:
+            # The goodbye may be heard; what is longer is cut (the stop must take < 5 s).
+            try:
+                self.voice.wait_idle(VOICE_GRACE)
+            except Exception:
+                log.exception("the voice failed")
+        for name, close in reversed(self._closers):
+            try:
+                close()
+            except Exception:
+                log.exception("closing the %s failed", name)
+        self._closers.clear()
+        self.notifier.close()
+        log.info("stopped")
+
+
+def serve(config: Config) -> int:
+    """Run the service until SIGTERM or SIGINT; 0 on a clean stop."""
+    stop = threading.Event()
+
+    def on_signal(signum: int, frame: Any) -> None:
+        log.info("%s received: stopping", signal.Signals(signum).name)
+        stop.set()
+
+    signal.signal(signal.SIGTERM, on_signal)
+    signal.signal(signal.SIGINT, on_signal)
+    service = CoachService(config)
+    try:
+        service.start()
+        service.run(stop)
+    finally:
+        t0 = time.monotonic()
+        service.close()
+        log.info("shut down in %.2f s", time.monotonic() - t0)
+    return 0
