@@ -14,6 +14,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     """Add this area's commands to the parser."""
     _add_config(commands)
     _add_report(commands)
+    _add_serve(commands)
+    _add_demo(commands)
 
 
 def _add_config_option(parser: argparse.ArgumentParser) -> None:
@@ -76,3 +78,70 @@ def _run_report(args: argparse.Namespace) -> int:
     if not result.charts:
         print("(no charts: install the 'report' extra, pip install 'poppy-coach[report]')")
     return 0
+
+
+def _add_serve(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser(
+        "serve", help="run the coach as a service (systemd, docs/session.md)",
+        description="Run the coaching service: robot, Kinect link, models, button; "
+                    "stops cleanly on SIGTERM. Speaks the systemd notify protocol.")
+    _add_config_option(parser)
+    parser.set_defaults(run=_run_serve)
+
+
+def _run_serve(args: argparse.Namespace) -> int:
+    import logging
+
+    from poppy_coach.config import load_config
+    from poppy_coach.session.service import serve
+
+    config = load_config(args.config)
+    if not args.verbose:
+        logging.getLogger().setLevel(config.service.log_level)
+    return serve(config)
+
+
+def _add_demo(commands: argparse._SubParsersAction) -> None:
+    parser = commands.add_parser(
+        "demo", help="a whole coaching session in simulation (dummy robot, replayed patient)",
+        description="Run one coaching session on this machine: the dummy robot "
+                    "demonstrates, a simulated Kinect host replays real KERAAL recordings "
+                    "of a patient over zenoh on loopback, a simulated button press starts "
+                    "it; the speech goes to WAV files and the report is written.")
+    parser.add_argument("--out", metavar="DIR",
+                        help="output directory (default: a new temporary directory)")
+    parser.add_argument("--speed", type=float, default=4.0,
+                        help="play the robot and the patient this many times faster "
+                             "(default: 4)")
+    parser.add_argument("--language", choices=("en", "fr"), default="en")
+    parser.add_argument("--mute", action="store_true",
+                        help="no WAV files: the sentences are only printed")
+    parser.set_defaults(run=_run_demo)
+
+
+def _run_demo(args: argparse.Namespace) -> int:
+    import logging
+
+    from poppy_coach.session.demo import run_demo
+
+    if not args.verbose:  # show what the robot says and does, as it happens; not the rest
+        logging.getLogger().setLevel(logging.WARNING)
+        for name in ("poppy_coach.voice", "poppy_coach.session.coach"):
+            logging.getLogger(name).setLevel(logging.INFO)
+
+    result = run_demo(args.out, speed=args.speed, language=args.language, mute=args.mute)
+    print("The robot said:")
+    for sentence in result.said:
+        print(f"  {sentence}")
+    print("Repetitions:")
+    for r in result.repetitions:
+        error = r.get("error") or {}
+        print(f"  {r['exercise']} #{r['repetition']}: {r['global_score']:.0f} %"
+              f"  {r['feedback']}" + (f" ({error.get('label')} {error.get('body_part')})"
+                                      if error else ""))
+    print(f"Session ended ({result.end_reason}) after {result.duration:.1f} s.")
+    if result.speech_dir:
+        print(f"speech: {result.speech_dir}")
+    print(f"records: {', '.join(map(str, result.records))}")
+    print(f"report: {result.report}")
+    return 0 if result.end_reason == "completed" else 1
