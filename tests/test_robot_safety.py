@@ -1,0 +1,173 @@
+"""Faults simulated on the dummy robot, and the safety monitor's reaction to each."""
+
+from __future__ import annotations
+
+import logging
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+from poppy_coach.robot import Move, MovePlayer, RobotBusy, RobotError, open_robot
+from poppy_coach.robot.connection import port_holder
+from poppy_coach.robot.safety import FaultReportingHandler
+
+
+@pytest.fixture
+def watched():
+    """A dummy robot whose monitor reports into lists."""
+    warnings, stops = [], []
+    r = open_robot("dummy", monitor_period=0.02, approach_speed=300.0, rate=100.0,
+                   on_warning=lambda m, t: warnings.append((m, t)), on_stop=stops.append)
+    yield r, warnings, stops
+    r.close()
+
+
+def long_move(seconds: float = 3.0) -> Move:
+    times = np.linspace(0, seconds, int(seconds * 50) + 1)
+    return Move(times, ("r_shoulder_x", "l_shoulder_x"),
+                np.column_stack([-30 * times / seconds, 30 * times / seconds]))
+
+
+def heat(robot, motor: str, celsius: float) -> None:
+    robot.pypot.__getattribute__(motor).__dict__["present_temperature"] = celsius
+
+
+def wait_for(condition, timeout=3.0) -> bool:
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if condition():
+            return True
+        time.sleep(0.01)
+    return False
+
+
+def test_overheating_stops_goes_to_rest_then_compliant(watched):
+    robot, warnings, stops = watched
+    handle = MovePlayer(robot).play(long_move())
+    time.sleep(0.5)
+    heat(robot, "r_shoulder_x", 56)
+    assert handle.wait(3) and handle.stopped
+    assert wait_for(lambda: stops)
+    assert "overheating" in stops[0] and "r_shoulder_x" in stops[0]
+    assert all(robot.compliant().values())
+    time.sleep(0.1)  # the dummy's present position lags its goal by one sync cycle
+    assert max(abs(v) for v in robot.positions().values()) < 1.0  # reached the safe posture
+    with pytest.raises(RobotBusy):
+        MovePlayer(robot).play(long_move())
+    heat(robot, "r_shoulder_x", 45)  # cooled down: motions allowed again
+    assert wait_for(lambda: robot.safety_stopped is None)
+    assert MovePlayer(robot).play(long_move(0.2)).wait(3)
+
+
+def test_warning_once_from_52_without_stopping(watched):
+    robot, warnings, stops = watched
+    handle = MovePlayer(robot).play(long_move(1.0))
+    heat(robot, "l_elbow_y", 53)
+    assert handle.wait(3) and not handle.stopped
+    assert warnings == [("l_elbow_y", 53.0)] and not stops
+
+
+def test_implausible_readings_are_bus_glitches(watched, caplog):
+    robot, warnings, stops = watched
+    handle = MovePlayer(robot).play(long_move(0.8))
+    with caplog.at_level(logging.WARNING, logger="poppy_coach.robot.safety"):
+        heat(robot, "head_z", 65)
+        assert handle.wait(3) and not handle.stopped and handle.error is None
+    assert not warnings and not stops and robot.safety.glitches > 0
+    assert "glitch" in caplog.text
+
+
+def test_an_exception_from_the_bus_stops_the_motion_and_is_survived(watched, caplog):
+    robot, warnings, stops = watched
+    motor = robot.pypot.r_shoulder_x
+    original = type(motor)
+
+    class Broken(original):  # the bus fails when this motor's goal is written
+        @property
+        def goal_position(self):
+            return 0.0
+
+        @goal_position.setter
+        def goal_position(self, value):
+            raise OSError("serial port vanished")
+
+    handle = MovePlayer(robot).play(long_move())
+    time.sleep(0.3)
+    with caplog.at_level(logging.ERROR):
+        motor.__class__ = Broken
+        assert handle.wait(3)
+    assert isinstance(handle.error, RobotError) and "serial port vanished" in str(handle.error)
+    assert wait_for(lambda: stops) and "serial port vanished" in stops[0]
+    assert "robot fault" in caplog.text
+    motor.__class__ = original  # the bus is back: the robot still works
+    assert MovePlayer(robot).play(long_move(0.2)).wait(3)
+
+
+def test_motor_errors_reported_by_pypot_stop_the_robot_once(watched):
+    robot, warnings, stops = watched
+    handler = FaultReportingHandler(robot)
+    handle = MovePlayer(robot).play(long_move())
+    time.sleep(0.2)
+    handler.handle_overload_error("packet")
+    handler.handle_overload_error("packet")  # pypot repeats it at every sync cycle
+    handler.handle_timeout("timeout")  # communication errors are only logged
+    assert handle.wait(2) and handle.stopped
+    assert len(stops) == 1 and "overload" in stops[0]
+
+
+def test_a_dead_sync_loop_is_a_lost_bus(watched):
+    robot, warnings, stops = watched
+    robot.pypot._controllers[0]._crashed = True
+    assert wait_for(lambda: stops)
+    assert "bus is lost" in stops[0]
+
+
+def test_goals_beyond_the_limits_are_clipped(watched, caplog):
+    robot, warnings, stops = watched
+    lo, hi = robot.limits["head_y"]
+    times = np.linspace(0, 0.5, 26)
+    move = Move(times, ("head_y",), np.linspace(0, -100, 26)[:, None])
+    with caplog.at_level(logging.WARNING):
+        assert MovePlayer(robot).play(move).wait(3)
+    time.sleep(0.1)
+    assert robot.positions(["head_y"])["head_y"] == pytest.approx(lo, abs=0.01)
+    assert "beyond its limits" in caplog.text
+    assert robot.set_goals({"l_shoulder_x": 500})["l_shoulder_x"] == robot.limits["l_shoulder_x"][1]
+
+
+def test_emergency_stop_makes_every_motor_compliant_at_once(watched):
+    robot, warnings, stops = watched
+    handle = MovePlayer(robot).play(long_move())
+    time.sleep(0.3)
+    robot.emergency_stop()
+    assert all(robot.compliant().values())
+    assert handle.wait(1) and handle.stopped
+    time.sleep(0.1)
+    assert all(robot.compliant().values())  # the motion did not stiffen them again
+
+
+def test_another_process_holding_the_port_is_named(tmp_path):
+    port = tmp_path / "ttyFAKE"
+    port.write_text("")
+    holder = subprocess.Popen([sys.executable, "-c",
+                               f"f = open({str(port)!r}); import time; time.sleep(30)"])
+    try:
+        assert wait_for(lambda: port_holder(str(port)) is not None, 5)
+        assert f"pid {holder.pid}" in port_holder(str(port))
+        with pytest.raises(RobotError, match=f"held by .*pid {holder.pid}"):
+            open_robot(None, port=str(port), retries=1)
+    finally:
+        holder.kill()
+        holder.wait()
+    assert port_holder(str(port)) is None
+
+
+def test_failure_to_open_names_the_port_and_the_motors():
+    with pytest.raises(RobotError) as e:
+        open_robot(None, port="/dev/ttyNOPE", wrists=True, retries=2, retry_delay=0.0)
+    message = str(e.value)
+    assert "/dev/ttyNOPE" in message and "after 2 attempts" in message
+    assert all(str(i) in message for i in (33, 44, 45, 46, 55, 56))
