@@ -12,6 +12,7 @@ in the dataclass. Relative paths are relative to the configuration file's direct
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import os
 import tomllib
@@ -35,8 +36,7 @@ def _key(default: Any, doc: str, *, choices: tuple | None = None, minimum: float
     """A documented key; mutable defaults are copied per instance."""
     meta = {"doc": doc, "choices": choices, "minimum": minimum, "maximum": maximum, "path": path}
     if isinstance(default, (list, dict)):
-        return field(default_factory=lambda: typing.cast(Any, type(default))(default),
-                     metadata=meta)
+        return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return field(default=default, metadata=meta)
 
 
@@ -228,24 +228,23 @@ def _build(cls: type, table: dict, prefix: str, path: Any, base: Path,
     fields = {f.name: f for f in dataclasses.fields(cls)}
     values = {}
     for key, raw in table.items():
-        where = f"key {prefix}.{key}"
         if key not in fields:
             errors.append(ConfigError(path, f"unknown key (known: {', '.join(fields)})",
-                                      where=where))
+                                      where=f"key {prefix}.{key}"))
             continue
         try:
-            values[key] = _convert(_HINTS[cls][key], fields[key].metadata, raw, where, path,
-                                   base, errors)
+            values[key] = _convert(_HINTS[cls][key], fields[key].metadata, raw,
+                                   f"{prefix}.{key}", path, base, errors)
         except ConfigError as e:
             errors.append(e)
     return cls(**values)
 
 
-def _convert(hint: Any, meta: Any, raw: Any, where: str, path: Any, base: Path,
+def _convert(hint: Any, meta: Any, raw: Any, name: str, path: Any, base: Path,
              errors: list[ConfigError]) -> Any:
-    """Check one value against its type hint and metadata; return the dataclass value."""
+    """Check the value of key ``name`` against its type hint and metadata; return it."""
     def fail(message: str) -> ConfigError:
-        return ConfigError(path, message, where=where)
+        return ConfigError(path, message, where=f"key {name}")
 
     optional = isinstance(hint, types.UnionType) and type(None) in typing.get_args(hint)
     if optional:
@@ -262,15 +261,15 @@ def _convert(hint: Any, meta: Any, raw: Any, where: str, path: Any, base: Path,
             for i, entry in enumerate(raw):
                 if not isinstance(entry, dict):
                     raise fail(f"item {i + 1} must be a table")
-                out.append(_build(item, entry, f"{where[4:]}[{i + 1}]", path, base, errors))
+                out.append(_build(item, entry, f"{name}[{i + 1}]", path, base, errors))
             return out
-        return [_convert(item, {}, v, f"{where}[{i + 1}]", path, base, errors)
+        return [_convert(item, {}, v, f"{name}[{i + 1}]", path, base, errors)
                 for i, v in enumerate(raw)]
     if origin is dict:
         _, value_type = typing.get_args(hint)
         if not isinstance(raw, dict):
             raise fail("must be a table")
-        return {k: _convert(value_type, {}, v, f"{where}.{k}", path, base, errors)
+        return {k: _convert(value_type, {}, v, f"{name}.{k}", path, base, errors)
                 for k, v in raw.items()}
     if hint is bool:
         if not isinstance(raw, bool):

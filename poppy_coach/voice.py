@@ -9,6 +9,7 @@ logged, and ``mute`` / ``mute_reason`` let the service say so at start-up.
 
 from __future__ import annotations
 
+import collections
 import itertools
 import logging
 import queue
@@ -32,6 +33,7 @@ log = logging.getLogger(__name__)
 
 DEFAULT_VOICES = {"en": "en-gb", "fr": "fr-fr"}
 DEFAULT_RATE = 135  # words per minute: slow and clear for elderly listeners
+HISTORY = 500
 _STOP = object()
 
 
@@ -73,7 +75,9 @@ class Voice:
             log.warning("voice is mute (%s): sentences are only logged", self.mute_reason)
         if self.wav_dir:
             self.wav_dir.mkdir(parents=True, exist_ok=True)
-        self.history: list[Utterance] = []
+        # The last sentences (tests, the demo's transcript); bounded for a service that runs
+        # for months.
+        self.history: collections.deque[Utterance] = collections.deque(maxlen=HISTORY)
         self._variants: dict[str, itertools.cycle] = {}
         self._queue: queue.Queue = queue.Queue()
         self._idle = threading.Condition()

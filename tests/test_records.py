@@ -156,3 +156,13 @@ def test_read_sessions_sorted_and_filtered(tmp_path):
                                                                (s.path for s in sessions)]
     with pytest.raises(RecordsError, match="no such file"):
         read_sessions([tmp_path / "missing"])
+
+
+def test_parts_benchmark_command_prints_figures(tmp_path, capsys):
+    from poppy_coach.cli import main
+
+    assert main(["parts-benchmark", "--dir", str(tmp_path), "--sentences", "3",
+                 "--appends", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "say(): median" in out and "durable record append: median" in out
+    assert list(tmp_path.iterdir()) == []  # scratch records removed

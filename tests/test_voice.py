@@ -59,7 +59,7 @@ def test_say_returns_at_once_and_sentences_never_overlap(tmp_path):
         assert voice.busy()
         assert voice.wait_idle(30)
         assert not voice.busy()
-        history = voice.history
+        history = list(voice.history)
     assert queued_in < min(u.ended - u.started for u in history) * 4  # say() did not speak
     assert [u.wav.name[:4] for u in history] == ["0001", "0002", "0003", "0004"]
     for before, after in zip(history, history[1:]):
