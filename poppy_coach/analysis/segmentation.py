@@ -26,8 +26,8 @@ TRANSITIONS = "transitions"
 TRANSITIONS_AND_HOLDS = "transitions_and_holds"
 STRATEGIES = (TRANSITIONS, TRANSITIONS_AND_HOLDS)
 START_MARGIN = 10  # frames before the first crossing (the paper's choice)
-_KARCHER_STEPS = 20
-_KARCHER_TOL = 1e-10
+_KARCHER_STEPS = 10
+_KARCHER_TOL = 1e-8
 
 
 @dataclass(frozen=True)

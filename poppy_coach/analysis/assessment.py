@@ -1,0 +1,116 @@
+"""Assessment of one recorded execution against an exercise model (the paper's multi-level
+analysis): global score, body-part scores, temporal segments, recognised error and advice.
+
+The recording is trimmed by start detection, aligned to the ideal movement by DTW, scored
+frame by frame (log-likelihood under the GMM, calibrated to percent: ``model.Calibration``).
+Segments are the key-frame segments of the ideal movement (both strategies), mapped onto the
+recording's frames through the alignment, each scored on its own frames. ``to_json`` gives
+the schema documented in docs/analysis.md.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from poppy_coach.analysis.advice import AdviceBook, default_advice
+from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, split_label
+from poppy_coach.analysis.features import BODY_PART_NAMES
+from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored
+from poppy_coach.analysis.segmentation import STRATEGIES
+from poppy_coach.analysis.skeleton import Recording
+
+_GLOBAL = LEVELS.index("global")
+
+
+@dataclass(frozen=True)
+class SegmentScore:
+    """Frames [start, end) of the recording, matched to one segment of the ideal movement."""
+
+    start: int
+    end: int
+    score: float
+    strategy: str
+    kind: str
+
+
+@dataclass(frozen=True)
+class ErrorReport:
+    """The recognised error. ``label`` "unknown" (low confidence) has no body part/advice."""
+
+    label: str
+    body_part: str | None
+    confidence: float
+    advice: str | None
+
+
+@dataclass(frozen=True)
+class Assessment:
+    source: str
+    exercise: str
+    global_score: float
+    body_parts: dict[str, float]
+    segments: list[SegmentScore]
+    error: ErrorReport | None
+    start: int
+    n_frames: int
+
+    def to_json(self) -> dict:
+        """A JSON-able dict (schema in docs/analysis.md)."""
+        return {
+            "file": self.source,
+            "exercise": self.exercise,
+            "global": round(self.global_score, 2),
+            "body_parts": {p: round(v, 2) for p, v in self.body_parts.items()},
+            "segments": [{"start": s.start, "end": s.end, "score": round(s.score, 2),
+                          "strategy": s.strategy, "kind": s.kind} for s in self.segments],
+            "error": None if self.error is None else {
+                "label": self.error.label, "body_part": self.error.body_part,
+                "confidence": round(self.error.confidence, 3), "advice": self.error.advice},
+            "start": self.start,
+            "frames": self.n_frames,
+        }
+
+
+def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
+    """Score each ideal-movement segment on the recording frames aligned to it."""
+    i, j = scored.alignment.path[:, 0], scored.alignment.path[:, 1]
+    out = []
+    for strategy in STRATEGIES:
+        for seg in model.segments[strategy]:
+            frames = np.unique(i[(j >= seg.start) & (j < seg.end)])
+            if not len(frames):
+                continue
+            score = model.calibration.percent("global", scored.frame_scores[frames, _GLOBAL])
+            out.append(SegmentScore(int(frames[0]) + scored.start,
+                                    int(frames[-1]) + 1 + scored.start, score, strategy,
+                                    seg.kind))
+    return out
+
+
+def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
+                    advice: AdviceBook, language: str) -> ErrorReport | None:
+    """The classifier's verdict: None when it sees a correct execution (or has no classifier)."""
+    if model.classifier is None:
+        return None
+    prediction = model.classifier.predict(model.deviation_features(poses, scored))
+    if prediction.label == CORRECT:
+        return None
+    if prediction.label == UNKNOWN:
+        return ErrorReport(UNKNOWN, None, prediction.confidence, None)
+    error, part = split_label(prediction.label)
+    return ErrorReport(error, part, prediction.confidence,
+                       advice.sentence(model.exercise, error, part, language))
+
+
+def assess(model: ExerciseModel, recording: Recording, language: str = "en",
+           advice: AdviceBook | None = None) -> Assessment:
+    """Assess one recording; ``advice`` defaults to the package's dictionary."""
+    poses, scored = model.score(recording)
+    percent = model.percent(scored.frame_scores)
+    error = recognise_error(model, poses, scored, advice or default_advice(), language)
+    return Assessment(recording.source, model.exercise, percent["global"],
+                      {p: percent[p] for p in BODY_PART_NAMES}, segment_scores(model, scored),
+                      error, scored.start, recording.n_frames)
+

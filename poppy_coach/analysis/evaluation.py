@@ -1,0 +1,158 @@
+"""Evaluation in the layout of the paper's Table I: every correct and erroneous recording of
+an exercise, global and body-part scores, plus detection AUC and body-part accuracy.
+
+No recording is scored by a model that saw it:
+  - a correct demo is scored by the model fitted without it (the fit's leave-one-out pass),
+    its percent calibrated on the other demos' held-out frames only;
+  - erroneous recordings are scored by the model of all correct demos (the GMM never sees an
+    erroneous recording), and their error label is predicted by a classifier refitted
+    without them; likewise for the correct demos' labels.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass
+
+import numpy as np
+
+from poppy_coach.analysis.assessment import assess
+from poppy_coach.analysis.classifier import CORRECT, ErrorClassifier
+from poppy_coach.analysis.features import BODY_PART_NAMES
+from poppy_coach.analysis.model import LEVELS, Calibration, ExerciseModel
+from poppy_coach.analysis.skeleton import Recording
+
+ARMS = ("left_arm", "right_arm")
+
+
+@dataclass(frozen=True)
+class Row:
+    name: str
+    label: str  # "correct" or "error"
+    error: str  # e.g. "E1" ("" when correct)
+    body_part: str  # at fault ("" when correct)
+    global_score: float
+    body_parts: dict[str, float]
+    predicted: str  # classifier label: "correct", "E1:left_arm", ... or "unknown"
+    confidence: float
+
+
+@dataclass(frozen=True)
+class ExerciseResult:
+    exercise: str
+    rows: list[Row]
+
+    @property
+    def correct(self) -> list[Row]:
+        return [r for r in self.rows if r.label == "correct"]
+
+    @property
+    def erroneous(self) -> list[Row]:
+        return [r for r in self.rows if r.label != "correct"]
+
+    @property
+    def auc(self) -> float:
+        """P(a correct recording scores above an erroneous one), ties counting half."""
+        c = np.array([r.global_score for r in self.correct])[:, None]
+        e = np.array([r.global_score for r in self.erroneous])[None, :]
+        return float(np.mean((c > e) + 0.5 * (c == e))) if c.size and e.size else float("nan")
+
+    @property
+    def separated(self) -> bool:
+        """Every correct recording scores above every erroneous one."""
+        return min(r.global_score for r in self.correct) > max(
+            r.global_score for r in self.erroneous)
+
+    @property
+    def body_part_hits(self) -> tuple[int, int]:
+        """(hits, cases): single-arm errors whose faulty arm has the lower arm score."""
+        cases = [r for r in self.erroneous if r.body_part in ARMS]
+        hits = sum(min(ARMS, key=lambda a: r.body_parts[a]) == r.body_part for r in cases)
+        return hits, len(cases)
+
+    @property
+    def classifier_accuracy(self) -> float:
+        truth = [CORRECT if r.label == "correct" else f"{r.error}:{r.body_part}"
+                 for r in self.rows]
+        return float(np.mean([p.predicted == t for p, t in zip(self.rows, truth)]))
+
+
+def _percent(calibration: Calibration, frame_scores: np.ndarray) -> dict[str, float]:
+    return {lv: calibration.percent(lv, frame_scores[:, k]) for k, lv in enumerate(LEVELS)}
+
+
+def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
+                    x: np.ndarray) -> tuple[str, float]:
+    keep = [i for i in range(len(labels)) if i != k]
+    if len({labels[i] for i in keep}) < 2:
+        return "unknown", 0.0
+    clf = ErrorClassifier().fit(np.array([features[i] for i in keep]), [labels[i] for i in keep])
+    p = clf.predict(x)
+    return p.label, p.confidence
+
+
+def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
+                      errors: list[tuple[str, Recording, str, str]], **hyper) -> ExerciseResult:
+    """Table I rows of one exercise. ``correct``: (name, recording); ``errors``: (name,
+    recording, error code, body part). ``hyper``: ExerciseModel.fit_report's."""
+    model, report = ExerciseModel.fit_report(
+        exercise, [r for _, r in correct], [(r, e, p) for _, r, e, p in errors], **hyper)
+    features = report.error_features + report.loo_features
+    labels = report.error_labels + [CORRECT] * len(report.loo_features)
+    n_err = len(errors)
+    rows = []
+    for k, (name, _) in enumerate(correct):
+        others = [s.frame_scores for i, s in enumerate(report.loo) if i != k]
+        calibration = Calibration(np.concatenate(others), np.zeros((0, len(LEVELS))),
+                                  np.zeros((0, len(LEVELS))))
+        pct = _percent(calibration, report.loo[k].frame_scores)
+        predicted, confidence = _held_out_label(features, labels, n_err + k,
+                                                report.loo_features[k])
+        rows.append(Row(name, "correct", "", "", pct["global"],
+                        {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
+    for k, (name, rec, error, part) in enumerate(errors):
+        a = assess(model, rec)
+        predicted, confidence = _held_out_label(features, labels, k, report.error_features[k])
+        rows.append(Row(name, "error", error, part, a.global_score, a.body_parts, predicted,
+                        confidence))
+    return ExerciseResult(exercise, rows)
+
+
+def _summary(result: ExerciseResult) -> str:
+    hits, cases = result.body_part_hits
+    return (f"detection AUC {result.auc:.2f}; correct above every error: "
+            f"{'yes' if result.separated else 'no'}; faulty arm lowest: {hits}/{cases}; "
+            f"error label (held out): {result.classifier_accuracy:.0%}")
+
+
+def to_markdown(results: list[ExerciseResult]) -> str:
+    """Table I layout: one table per exercise, then its summary line."""
+    out = []
+    for res in results:
+        out += [f"### {res.exercise}", "",
+                "| recording | label | body part at fault | global % | left arm % | "
+                "right arm % | spine % | predicted error (confidence) |",
+                "|---|---|---|---:|---:|---:|---:|---|"]
+        for r in res.rows:
+            out.append(f"| {r.name} | {r.label if not r.error else r.error} | "
+                       f"{r.body_part or '-'} | {r.global_score:.1f} | "
+                       f"{r.body_parts['left_arm']:.1f} | {r.body_parts['right_arm']:.1f} | "
+                       f"{r.body_parts['spine']:.1f} | {r.predicted} ({r.confidence:.2f}) |")
+        out += ["", _summary(res), ""]
+    return "\n".join(out)
+
+
+def to_csv(results: list[ExerciseResult]) -> str:
+    buffer = io.StringIO()
+    w = csv.writer(buffer, lineterminator="\n")
+    w.writerow(["exercise", "recording", "label", "error", "body_part", "global", "left_arm",
+                "right_arm", "spine", "predicted", "confidence"])
+    for res in results:
+        for r in res.rows:
+            w.writerow([res.exercise, r.name, r.label, r.error, r.body_part,
+                        f"{r.global_score:.2f}"] +
+                       [f"{r.body_parts[p]:.2f}" for p in ("left_arm", "right_arm", "spine")] +
+                       [r.predicted, f"{r.confidence:.3f}"])
+    return buffer.getvalue()
+

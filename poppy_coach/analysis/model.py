@@ -1,0 +1,427 @@
+"""The model of one exercise, learned from expert recordings (KERAAL, IRC 2018), and its file.
+
+Learning (``ExerciseModel.fit``):
+ 1. pose features of each demonstration (``features``), trimmed to start ``START_MARGIN``
+    frames before the motion value first crosses its threshold (Otsu on the demos);
+ 2. DTW alignment of every demonstration to the medoid one (geodesic cost, band): the demos
+    share one time line t in [0, 1];
+ 3. a Riemannian GMM over (t, pose) on R x (S^3 x R^3)^11 (``gmm``);
+ 4. GMR: the ideal movement, the mean pose and its covariance at each time step
+    (``ideal_times``, ``ideal_means``, ``ideal_covariances``);
+ 5. calibration of log-likelihood -> percent from leave-one-out scores (``Calibration``);
+ 6. the key frames of the ideal movement for both segmentations (``segments``);
+ 7. the error classifier on tangent-space deviations (``classifier``), when erroneous
+    recordings are given.
+
+Scoring a pose sequence: align it to the ideal movement (DTW), give each frame the time of
+its ideal pose, take the GMM log-likelihood of (t, pose) per frame (all joints, or the
+marginal over one body part's joints), average over frames. The per-frame functions
+(``frame_log_likelihood``, ``deviation``) take one frame as well as a sequence.
+
+File: one ``.npz`` per exercise (``save``/``load``), no pickle: numeric arrays plus a
+``metadata`` array holding UTF-8 JSON (format name, version, exercise, labels, shapes).
+Loading checks all of it and raises ``ModelError`` naming the file and the key at fault.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import logging
+import zipfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from poppy_coach.analysis import dtw, segmentation
+from poppy_coach.analysis.classifier import CORRECT, ErrorClassifier, make_label
+from poppy_coach.analysis.features import (BODY_PART_NAMES, POSE_DIM, body_part_factors,
+                                           pose_manifold, recording_features,
+                                           time_pose_manifold, with_time)
+from poppy_coach.analysis.gmm import RiemannianGMM
+from poppy_coach.analysis.gmr import gmr
+from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.errors import ModelError
+from poppy_coach.fileio import atomic_write_bytes
+
+MODEL_FORMAT = "poppy-coach-exercise-model"
+MODEL_VERSION = 1
+LEVELS: tuple[str, ...] = ("global",) + BODY_PART_NAMES
+DEFAULT_COMPONENTS = 6
+# Covariance regularisation, in the features' units (radians, spine lengths): about the
+# Kinect's noise (1 cm on a 20 cm spine = 0.05; 0.05^2 = 2.5e-3), so that no direction of
+# the pose space is trusted more precisely than the sensor can measure it.
+DEFAULT_REG_COVAR = 2.5e-3
+DEFAULT_WINDOW_SECONDS = 0.5  # motion-value window W (10 frames at Kinect v2's 20 Hz here)
+log = logging.getLogger(__name__)
+
+
+def level_factors(level: str) -> tuple[int, ...] | None:
+    """Factors of the time-pose manifold scored at a level (None: all of them)."""
+    return None if level == "global" else body_part_factors(level)
+
+
+@dataclass
+class Calibration:
+    """Log-likelihood -> percent, learned from held-out expert demonstrations.
+
+    Each expert demo is scored by a model fitted without it (leave-one-out); its per-frame
+    log-likelihoods at each level form ``loo_frames``: how an unseen correct execution
+    scores, frame by frame. A frame scores 100 * min(1, 2 F), F being the fraction of those
+    held-out expert frames that scored lower: 100 % from the experts' median up, 10 % at
+    their 5th percentile, 0 % below all of them. A recording or a segment scores the mean of
+    its frames: the share of the movement done as well as the experts, softly. No constant
+    in log-likelihood units is set by hand; only the experts' own scores are used.
+    """
+
+    loo_frames: np.ndarray  # (n_frames, len(LEVELS)) held-out expert frame log-likelihoods
+    loo_scores: np.ndarray  # (n_demos, len(LEVELS)) their means per demo
+    train_scores: np.ndarray  # (n_demos, len(LEVELS)) in-sample means per demo
+
+    def __post_init__(self) -> None:
+        self._sorted = np.sort(np.asarray(self.loo_frames, dtype=float), axis=0)
+
+    def frame_percent(self, level: str, frame_scores: float | np.ndarray) -> np.ndarray:
+        """Per-frame log-likelihood(s) at a level -> percent(s), same shape."""
+        ref = self._sorted[:, LEVELS.index(level)]
+        fraction = np.searchsorted(ref, np.asarray(frame_scores, dtype=float)) / len(ref)
+        return 100.0 * np.minimum(1.0, 2.0 * fraction)
+
+    def percent(self, level: str, frame_scores: np.ndarray) -> float:
+        """Frames' log-likelihoods at a level -> the recording's (or segment's) percent."""
+        return float(np.mean(self.frame_percent(level, frame_scores)))
+
+
+@dataclass
+class _Core:
+    """What one GMM fit gives: used for the model and for its leave-one-out copies."""
+
+    gmm: RiemannianGMM
+    ideal_times: np.ndarray
+    ideal_means: np.ndarray
+    ideal_covariances: np.ndarray
+
+
+@dataclass
+class Scored:
+    """One pose sequence scored against a model.
+
+    Attributes:
+        start: first frame used (start detection), in the sequence given.
+        alignment: DTW of the frames [start:] (x) to the ideal movement (y).
+        ideal_index: (T',) ideal time step of each frame from ``start``.
+        frame_scores: (T', len(LEVELS)) per-frame log-likelihoods.
+        scores: (len(LEVELS),) their means.
+    """
+
+    start: int
+    alignment: dtw.Alignment
+    ideal_index: np.ndarray
+    frame_scores: np.ndarray
+    scores: np.ndarray
+
+
+@dataclass
+class FitReport:
+    """By-products of a fit: ``loo[k]`` the k-th demo scored by the model fitted without it,
+    ``loo_features[k]`` its classifier features; the erroneous recordings' classifier
+    features and labels (by the full model)."""
+
+    loo: list[Scored]
+    loo_features: list[np.ndarray]
+    error_features: list[np.ndarray]
+    error_labels: list[str]
+
+
+def features(recording: Recording) -> np.ndarray:
+    """(T, POSE_DIM) pose features of a recording (the model's feature function)."""
+    return recording_features(recording)
+
+
+def _warp_demos(demos: list[np.ndarray], band: float) -> tuple[np.ndarray, np.ndarray]:
+    """Demos on the time line of their medoid (least total DTW cost): (N, 1 + POSE_DIM)."""
+    m = pose_manifold()
+    if len(demos) > 1:
+        cost = np.array([[dtw.align(a, b, m, band).cost for b in demos] for a in demos])
+        ref = demos[int(np.argmin(cost.sum(axis=1)))]
+    else:
+        ref = demos[0]
+    times = np.linspace(0.0, 1.0, len(ref))
+    points = np.concatenate([with_time(times, dtw.warp_to(x, ref, m, band)) for x in demos])
+    return points, times
+
+
+def _fit_core(demos: list[np.ndarray], n_components: int | None, reg_covar: float,
+              band: float) -> _Core:
+    points, times = _warp_demos(demos, band)
+    k = None if n_components is None else min(n_components, len(points))
+    gmm = RiemannianGMM(n_components=k, reg_covar=reg_covar).fit(points, time_pose_manifold())
+    means, covariances = gmr(gmm, times)
+    return _Core(gmm, times, means, covariances)
+
+
+def frame_log_likelihood(gmm: RiemannianGMM, times: np.ndarray, poses: np.ndarray,
+                         level: str = "global") -> np.ndarray:
+    """log p(t, pose) of one frame ((), (POSE_DIM,)) or of frames ((T,), (T, POSE_DIM)),
+    over all joints or marginally over one body part's (``level``)."""
+    points = with_time(times, poses)
+    factors = level_factors(level)
+    if factors is not None:
+        points = points[..., time_pose_manifold().sub_manifold(factors)[1]]
+    return gmm.score_samples(points, factors)
+
+
+def deviation(poses: np.ndarray, ideal_poses: np.ndarray) -> np.ndarray:
+    """Tangent-space deviation of pose(s) from the ideal pose(s) of their time step:
+    Log_ideal(pose), (..., 66). One frame or a sequence."""
+    return pose_manifold().log(poses, ideal_poses)
+
+
+def _score(core: _Core, poses: np.ndarray, start: int, band: float) -> Scored:
+    x = poses[start:]
+    alignment = dtw.align(x, core.ideal_means, pose_manifold(), band)
+    j = alignment.index_of_x(len(x))
+    t = core.ideal_times[j]
+    frame = np.stack([frame_log_likelihood(core.gmm, t, x, lv) for lv in LEVELS], axis=1)
+    return Scored(start, alignment, j, frame, frame.mean(axis=0))
+
+
+def _classifier_features(core: _Core, poses: np.ndarray, scored: Scored) -> np.ndarray:
+    """A recording's summary for the classifier: mean deviation over its aligned frames."""
+    x = poses[scored.start:]
+    return deviation(x, core.ideal_means[scored.ideal_index]).mean(axis=0)
+
+
+@dataclass
+class ExerciseModel:
+    """A learned exercise. Public attributes (all a live assessor needs):
+
+    exercise: exercise code (e.g. "CTK").
+    gmm: RiemannianGMM over (t, pose) on ``time_pose_manifold()``; t in [0, 1].
+    ideal_times: (M,) time of each ideal step, 0..1.
+    ideal_means: (M, POSE_DIM) ideal pose at each step (GMR mean).
+    ideal_covariances: (M, 66, 66) its covariance, in the tangent space at the mean.
+    calibration: Calibration (log-likelihood -> percent per level).
+    classifier: ErrorClassifier or None (no erroneous recordings given).
+    motion_threshold: motion value separating still from moving (Otsu on the demos).
+    window_seconds: motion-value window W, in seconds.
+    segments: {strategy: [Segment]} key frames of the ideal movement, in ideal steps.
+    band: DTW band (fraction of the longer sequence).
+    meta: facts of the training (files, components, hyper-parameters), JSON-able.
+    Feature function: ``features(recording)``; per frame ``pose_features``.
+    """
+
+    exercise: str
+    gmm: RiemannianGMM
+    ideal_times: np.ndarray
+    ideal_means: np.ndarray
+    ideal_covariances: np.ndarray
+    calibration: Calibration
+    classifier: ErrorClassifier | None
+    motion_threshold: float
+    window_seconds: float
+    segments: dict[str, list[segmentation.Segment]]
+    band: float = dtw.DEFAULT_BAND
+    meta: dict = field(default_factory=dict)
+
+    # -- learning -----------------------------------------------------------------------------
+
+    @classmethod
+    def fit(cls, exercise: str, correct: list[Recording],
+            errors: list[tuple[Recording, str, str]] = (), **hyper) -> "ExerciseModel":
+        """Learn from expert recordings ``correct`` (two at least, for the calibration) and,
+        for the classifier, erroneous ones as (recording, error code, body part).
+        Hyper-parameters: see ``fit_report``."""
+        return cls.fit_report(exercise, correct, errors, **hyper)[0]
+
+    @classmethod
+    def fit_report(cls, exercise: str, correct: list[Recording],
+                   errors: list[tuple[Recording, str, str]] = (),
+                   n_components: int | None = DEFAULT_COMPONENTS,
+                   reg_covar: float = DEFAULT_REG_COVAR,
+                   window_seconds: float = DEFAULT_WINDOW_SECONDS,
+                   band: float = dtw.DEFAULT_BAND) -> tuple["ExerciseModel", "FitReport"]:
+        """``fit``, also returning what the evaluation needs (held-out scores, features).
+
+        n_components: GMM components (None: chosen by BIC, slower); reg_covar: covariance
+        regularisation; window_seconds: motion-value window; band: DTW band.
+        """
+        if len(correct) < 2:
+            raise ValueError("at least two correct recordings are needed (leave-one-out "
+                             "calibration)")
+        demos = [features(r) for r in correct]
+        values = [segmentation.motion_values(x, pose_manifold(), _window(window_seconds, r))
+                  for x, r in zip(demos, correct)]
+        threshold = segmentation.otsu_threshold(np.concatenate(values))
+        starts = [segmentation.start_frame(v, threshold) for v in values]
+        trimmed = [x[s:] for x, s in zip(demos, starts)]
+        core = _fit_core(trimmed, n_components, reg_covar, band)
+        train = np.array([_score(core, x, 0, band).scores for x in trimmed])
+        loo, loo_features = [], []
+        for k in range(len(trimmed)):
+            held_out = _fit_core(trimmed[:k] + trimmed[k + 1:], n_components, reg_covar, band)
+            scored = _score(held_out, trimmed[k], 0, band)
+            loo.append(scored)
+            loo_features.append(_classifier_features(held_out, trimmed[k], scored))
+        calibration = Calibration(np.concatenate([s.frame_scores for s in loo]),
+                                  np.array([s.scores for s in loo]), train)
+        ideal_values = segmentation.motion_values(core.ideal_means, pose_manifold(),
+                                                  _window(window_seconds, correct[0]))
+        segments = {s: segmentation.segments(ideal_values, threshold, s)
+                    for s in segmentation.STRATEGIES}
+        model = cls(exercise, core.gmm, core.ideal_times, core.ideal_means,
+                    core.ideal_covariances, calibration, None, threshold, window_seconds,
+                    segments, band,
+                    meta={"n_components": int(core.gmm.n_components_), "reg_covar": reg_covar,
+                          "correct": [r.source for r in correct],
+                          "errors": [r.source for r, _, _ in errors]})
+        error_features = [model.classifier_features(r) for r, _, _ in errors]
+        error_labels = [make_label(e, p) for _, e, p in errors]
+        if errors:
+            model.classifier = ErrorClassifier().fit(
+                np.array(error_features + loo_features),
+                error_labels + [CORRECT] * len(loo_features))
+        log.info("%s: %d components, held-out demo scores %s", exercise,
+                 core.gmm.n_components_, np.round(calibration.loo_scores[:, 0], 1))
+        return model, FitReport(loo, loo_features, error_features, error_labels)
+
+    # -- scoring ------------------------------------------------------------------------------
+
+    @property
+    def _core(self) -> _Core:
+        return _Core(self.gmm, self.ideal_times, self.ideal_means, self.ideal_covariances)
+
+    def start_frame(self, recording: Recording, poses: np.ndarray | None = None) -> int:
+        """Start detection: ``START_MARGIN`` frames before the first threshold crossing."""
+        poses = features(recording) if poses is None else poses
+        values = segmentation.motion_values(poses, pose_manifold(),
+                                            _window(self.window_seconds, recording))
+        start = segmentation.start_frame(values, self.motion_threshold)
+        # A recording must keep enough frames to be aligned to the whole ideal movement.
+        return min(start, max(0, len(poses) - len(self.ideal_times) // 4))
+
+    def score(self, recording: Recording) -> tuple[np.ndarray, Scored]:
+        """(poses, Scored) of a recording: start detection, alignment, log-likelihoods."""
+        poses = features(recording)
+        return poses, _score(self._core, poses, self.start_frame(recording, poses), self.band)
+
+    def percent(self, frame_scores: np.ndarray) -> dict[str, float]:
+        """Per-frame level scores (T, len(LEVELS)) -> {level: percent}."""
+        return {lv: self.calibration.percent(lv, frame_scores[:, k])
+                for k, lv in enumerate(LEVELS)}
+
+    def deviation_features(self, poses: np.ndarray, scored: Scored) -> np.ndarray:
+        """The classifier's input for a scored pose sequence: its mean tangent deviation."""
+        return _classifier_features(self._core, poses, scored)
+
+    def classifier_features(self, recording: Recording) -> np.ndarray:
+        return self.deviation_features(*self.score(recording))
+
+    # -- file -----------------------------------------------------------------------------------
+
+    def save(self, path: str | Path) -> None:
+        """Write the model atomically as one .npz (no pickle)."""
+        arrays = {f"gmm_{k}": v for k, v in self.gmm.to_arrays().items()}
+        arrays.update(ideal_times=self.ideal_times, ideal_means=self.ideal_means,
+                      ideal_covariances=self.ideal_covariances,
+                      calibration_frames=self.calibration.loo_frames,
+                      calibration_loo=self.calibration.loo_scores,
+                      calibration_train=self.calibration.train_scores)
+        meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "exercise": self.exercise,
+                "levels": list(LEVELS), "pose_dim": POSE_DIM,
+                "motion_threshold": self.motion_threshold, "window_seconds": self.window_seconds,
+                "band": self.band,
+                "segments": {s: [[g.start, g.end, g.kind] for g in segs]
+                             for s, segs in self.segments.items()},
+                "classifier": None, "training": self.meta}
+        if self.classifier is not None:
+            clf_arrays, clf_meta = self.classifier.to_arrays()
+            arrays.update({f"clf_{k}": v for k, v in clf_arrays.items()})
+            meta["classifier"] = clf_meta
+        arrays["metadata"] = np.frombuffer(json.dumps(meta).encode("utf-8"), dtype=np.uint8)
+        buffer = io.BytesIO()
+        np.savez_compressed(buffer, **arrays)
+        atomic_write_bytes(path, buffer.getvalue())
+
+    @classmethod
+    def load(cls, path: str | Path, exercise: str | None = None) -> "ExerciseModel":
+        """Read and check a model file; ``exercise``, when given, must match its exercise."""
+        source = str(path)
+        try:
+            with np.load(path, allow_pickle=False) as z:
+                arrays = {k: z[k] for k in z.files}
+        except FileNotFoundError:
+            raise ModelError(source, "no such file") from None
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError, KeyError) as e:
+            raise ModelError(source, f"not a model file (unreadable npz: {e})") from None
+        if "metadata" not in arrays:
+            raise ModelError(source, "not a poppy-coach model (no metadata)")
+        try:
+            meta = json.loads(arrays["metadata"].tobytes().decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError):
+            raise ModelError(source, "metadata is not JSON", where="key 'metadata'") from None
+        if not isinstance(meta, dict) or meta.get("format") != MODEL_FORMAT:
+            raise ModelError(source, f"not a {MODEL_FORMAT} file", where="key 'metadata'")
+        if meta.get("version") != MODEL_VERSION:
+            raise ModelError(source, f"model version {meta.get('version')!r} not supported "
+                                     f"(this program reads version {MODEL_VERSION}); "
+                                     f"rebuild it with `poppy-coach learn`",
+                             where="key 'metadata'")
+        if exercise is not None and meta.get("exercise") != exercise:
+            raise ModelError(source, f"model of exercise {meta.get('exercise')!r}, "
+                                     f"not {exercise!r}", where="key 'metadata'")
+        try:
+            return cls._from_parts(arrays, meta, source)
+        except ModelError:
+            raise
+        except (KeyError, TypeError, ValueError, IndexError) as e:
+            raise ModelError(source, f"inconsistent model: {e!r}") from None
+
+    @classmethod
+    def _from_parts(cls, arrays: dict[str, np.ndarray], meta: dict, source: str
+                    ) -> "ExerciseModel":
+        def get(key: str, shape: tuple) -> np.ndarray:
+            if key not in arrays:
+                raise ModelError(source, "missing array", where=f"key '{key}'")
+            a = arrays[key]
+            if not np.issubdtype(a.dtype, np.number) or a.shape != shape \
+                    or not np.isfinite(a).all():
+                raise ModelError(source, f"expected finite numbers of shape {shape}, got "
+                                         f"{a.dtype} {a.shape}", where=f"key '{key}'")
+            return a.astype(float)
+
+        if meta.get("levels") != list(LEVELS) or meta.get("pose_dim") != POSE_DIM:
+            raise ModelError(source, "pose layout differs from this program's",
+                             where="key 'metadata'")
+        gmm = RiemannianGMM.from_arrays({k[4:]: v for k, v in arrays.items()
+                                         if k.startswith("gmm_")}, time_pose_manifold(), source)
+        n_steps = arrays.get("ideal_times", np.zeros(0)).shape[0]
+        tangent = pose_manifold().tangent_dim
+        times = get("ideal_times", (n_steps,))
+        means = get("ideal_means", (n_steps, POSE_DIM))
+        covs = get("ideal_covariances", (n_steps, tangent, tangent))
+        n_demos = arrays.get("calibration_loo", np.zeros((0, 0))).shape[0]
+        n_frames = arrays.get("calibration_frames", np.zeros((0, 0))).shape[0]
+        if n_frames == 0:
+            raise ModelError(source, "no calibration frames", where="key 'calibration_frames'")
+        calibration = Calibration(get("calibration_frames", (n_frames, len(LEVELS))),
+                                  get("calibration_loo", (n_demos, len(LEVELS))),
+                                  get("calibration_train", (n_demos, len(LEVELS))))
+        classifier = None
+        if meta.get("classifier") is not None:
+            try:
+                classifier = ErrorClassifier.from_arrays(
+                    {k[4:]: v for k, v in arrays.items() if k.startswith("clf_")},
+                    meta["classifier"])
+            except (KeyError, ValueError) as e:
+                raise ModelError(source, f"classifier: {e}", where="keys 'clf_*'") from None
+        segments = {s: [segmentation.Segment(int(a), int(b), str(k)) for a, b, k in
+                        meta["segments"][s]] for s in segmentation.STRATEGIES}
+        return cls(str(meta["exercise"]), gmm, times, means, covs, calibration, classifier,
+                   float(meta["motion_threshold"]), float(meta["window_seconds"]), segments,
+                   float(meta["band"]), dict(meta.get("training") or {}))
+
+
+def _window(window_seconds: float, recording: Recording) -> int:
+    return max(2, int(round(window_seconds * recording.frame_rate)))
