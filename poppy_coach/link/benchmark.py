@@ -1,0 +1,97 @@
+"""The link benchmark: a host process replays a recording to a receiver in this process
+over zenoh on loopback; latency is the host's publish (send_time) to ``on_frame``."""
+
+from __future__ import annotations
+
+import resource
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from poppy_coach.errors import InputError
+from poppy_coach.link.receiver import Receiver, ReceiverStats
+from poppy_coach.link.sources.recording import read_any
+from poppy_coach.link.wire import Body, SkeletonFrame, decode, encode
+from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link
+from poppy_coach.paths import SHARED_DATA_DIR
+
+DEFAULT_RECORDING = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-C-0.txt"
+
+
+@dataclass
+class BenchmarkReport:
+    rate: float
+    latencies: np.ndarray  # seconds
+    stats: ReceiverStats
+    frame_bytes: int
+    encode_us: float
+    decode_us: float
+    rss_max_mb: float
+
+    def lines(self) -> list[str]:
+        ms = self.latencies * 1000
+        s = self.stats
+        return [
+            f"frames: {s.received} received at {self.rate:g} fps, {s.delivered} delivered, "
+            f"{s.lost} lost, dropped {dict(s.dropped) or 'none'}",
+            f"latency publish -> on_frame: median {np.median(ms):.3f} ms, "
+            f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms",
+            f"frame: {self.frame_bytes} bytes, encode {self.encode_us:.1f} us, "
+            f"decode {self.decode_us:.1f} us (median)",
+            f"receiver process: max RSS {self.rss_max_mb:.1f} MB",
+        ]
+
+
+def _codec_cost(body: Body, repeats: int = 2000) -> tuple[int, float, float]:
+    data = encode(0, 0.0, 0.0, [body])
+    enc, dec = [], []
+    for i in range(repeats):
+        t0 = time.perf_counter()
+        data = encode(i, 0.0, 0.0, [body])
+        t1 = time.perf_counter()
+        decode(data)
+        dec.append(time.perf_counter() - t1)
+        enc.append(t1 - t0)
+    return len(data), float(np.median(enc) * 1e6), float(np.median(dec) * 1e6)
+
+
+def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
+                  seconds: float = 20.0) -> BenchmarkReport:
+    path = Path(recording) if recording else DEFAULT_RECORDING
+    if not path.is_file():
+        raise InputError(path, "recording not found (give one with --recording)")
+    rec = read_any(path)
+    port = free_tcp_port()
+    link = loopback_link(port, listen=True, site="benchmark")
+    latencies: list[float] = []
+    done = threading.Event()
+    n_frames = int(rate * seconds)
+
+    def on_frame(frame: SkeletonFrame) -> None:
+        latencies.append(time.time() - frame.send_time)
+        if len(latencies) >= n_frames:
+            done.set()
+
+    with Receiver(link, on_frame) as receiver:
+        host = subprocess.Popen(
+            [sys.executable, "-m", "poppy_coach.cli", "host", str(path), "--loop",
+             "--speed", str(rate / rec.frame_rate), "--wait", "10", "--site", "benchmark",
+             "--connect", f"tcp/127.0.0.1:{port}"],
+            stdout=subprocess.DEVNULL)
+        try:
+            finished = done.wait(seconds * 2 + 15)
+        finally:
+            host.terminate()
+            host.wait(10)
+        stats = receiver.stats
+    if not finished:
+        raise RuntimeError(f"only {len(latencies)} of {n_frames} frames arrived")
+    size, enc, dec = _codec_cost(Body(1, rec.positions[0], rec.orientations[0],
+                                      rec.tracking[0]))
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
+    return BenchmarkReport(rate, np.array(latencies), stats, size, enc, dec, rss)

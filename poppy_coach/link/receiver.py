@@ -1,0 +1,298 @@
+"""The robot's receiver: skeleton frames from the Kinect host, checked, one body followed.
+
+Zenoh delivers samples into a ring channel of a few frames and one consumer thread takes
+them off: when the robot is briefly slow the oldest frames are dropped (seen as a gap in
+the sequence numbers) instead of queueing up, so the assessor always works on the present.
+Every frame that cannot be used is dropped and counted by reason; nothing a host sends can
+stop the thread. Callbacks run on the receiver's threads: ``on_frame`` and ``on_gap`` on
+the consumer thread, ``on_stall`` on the watchdog thread, ``on_host_lost`` and
+``on_host_back`` on zenoh's liveliness thread; keep them short.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+import time
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import zenoh
+
+from poppy_coach.analysis.skeleton import Joint, Tracking
+from poppy_coach.config import LinkConfig
+from poppy_coach.link.wire import Body, FrameError, SkeletonFrame, WireFrame, decode
+from poppy_coach.link.zenoh_session import host_token_pattern, open_session, skeleton_key
+
+log = logging.getLogger(__name__)
+
+DROP_REASONS = ("malformed", "duplicate", "out_of_order", "too_late", "no_body")
+
+
+@dataclass(frozen=True)
+class ReceiverSettings:
+    """Tuning of the receiver; the defaults suit a 30 fps sensor."""
+
+    ring_size: int = 4  # frames held for the consumer thread; older ones are dropped
+    max_delay: float = 0.5  # s later than the quickest recent frame: too late to coach on
+    stall_after: float = 1.0  # s without a frame while the host is alive: a stall
+    switch_body_after: float = 1.0  # s without the followed body before following another
+    delay_window: float = 10.0  # s over which the quickest delay is remembered
+
+
+@dataclass
+class ReceiverStats:
+    """Counts since start(). ``lost``: frames missing from sequence gaps (network, ring
+    overflow, frames the host refused); ``dropped``: received but not delivered, by reason;
+    ``malformed``: by FrameError reason."""
+
+    received: int = 0
+    delivered: int = 0
+    dropped: Counter = field(default_factory=Counter)
+    malformed: Counter = field(default_factory=Counter)
+    lost: int = 0
+    gaps: int = 0
+    stalls: int = 0
+    host_losses: int = 0
+    callback_errors: int = 0
+
+    def copy(self) -> "ReceiverStats":
+        return ReceiverStats(self.received, self.delivered, Counter(self.dropped),
+                             Counter(self.malformed), self.lost, self.gaps, self.stalls,
+                             self.host_losses, self.callback_errors)
+
+
+class _DelayFloor:
+    """The quickest one-way delay (receive - send) of recent frames, over two blocks.
+
+    Host and robot clocks differ, so lateness is measured against the quickest recent
+    delivery rather than the raw difference; two blocks of ``window`` seconds let the
+    estimate follow clock drift without an unbounded history.
+    """
+
+    def __init__(self, window: float):
+        self.window = window
+        self.reset()
+
+    def reset(self) -> None:
+        self._previous = self._current = np.inf
+        self._block_start: float | None = None
+
+    def update(self, delay: float, now: float) -> float:
+        if self._block_start is None or now - self._block_start > self.window:
+            self._previous, self._current, self._block_start = self._current, np.inf, now
+        self._current = min(self._current, delay)
+        return min(self._previous, self._current)
+
+
+def _pick_body(bodies: tuple[Body, ...]) -> Body:
+    """The body to follow when none is: the most joints tracked, then the nearest."""
+    return max(bodies, key=lambda b: (int(np.sum(b.tracking == Tracking.TRACKED)),
+                                      -float(b.positions[Joint.SpineBase, 2])))
+
+
+class Receiver:
+    """Subscribes to ``poppy-coach/<site>/<robot>/skeleton`` and follows the host's
+    liveliness; ``on_frame(SkeletonFrame)`` gets every usable frame of the followed body.
+
+    ``on_host_lost()`` / ``on_host_back()``: the host's token went away / appeared (the
+    first appearance included); ``on_stall(seconds)``: no frame for ``stall_after`` while
+    the host is alive (once per stall); ``on_gap(missing)``: frames missing before this one.
+    """
+
+    def __init__(self, link: LinkConfig, on_frame: Callable[[SkeletonFrame], object],
+                 on_host_lost: Callable[[], object] | None = None,
+                 on_host_back: Callable[[], object] | None = None,
+                 on_stall: Callable[[float], object] | None = None, *,
+                 on_gap: Callable[[int], object] | None = None,
+                 settings: ReceiverSettings = ReceiverSettings()):
+        self.link = link
+        self.settings = settings
+        self.key = skeleton_key(link.site, link.robot)
+        self._token_pattern = host_token_pattern(link.site, link.robot)
+        self._on_frame, self._on_gap = on_frame, on_gap
+        self._on_host_lost, self._on_host_back, self._on_stall = on_host_lost, on_host_back, on_stall
+        self._stats = ReceiverStats()
+        self._session: zenoh.Session | None = None
+        self._threads: list[threading.Thread] = []
+        self._closing = threading.Event()
+        self._hosts: set[str] = set()
+        self._hosts_lock = threading.Lock()
+        self._new_stream = False  # set when a host (re)appears: its sequence starts afresh
+        self._last_seq: int | None = None
+        self._delay_floor = _DelayFloor(settings.delay_window)
+        self._body_id: int | None = None
+        self._body_seen = 0.0
+        self._last_activity = time.monotonic()
+        self._stalled = False
+        self._warned: set[str] = set()
+
+    # -- public ---------------------------------------------------------------------------
+
+    def start(self) -> "Receiver":
+        """Open the zenoh session and start receiving."""
+        self._session = open_session(self.link)
+        self._last_activity = time.monotonic()
+        self._session.liveliness().declare_subscriber(self._token_pattern, self._on_token,
+                                                      history=True)
+        subscriber = self._session.declare_subscriber(
+            self.key, zenoh.handlers.RingChannel(self.settings.ring_size))
+        self._threads = [threading.Thread(target=self._consume, args=(subscriber,),
+                                          name="link-receiver", daemon=True),
+                         threading.Thread(target=self._watch, name="link-watchdog",
+                                          daemon=True)]
+        for thread in self._threads:
+            thread.start()
+        log.info("receiver: listening on %s", self.key)
+        return self
+
+    def close(self) -> None:
+        """Stop the threads and close the session (no callback runs after this returns)."""
+        self._closing.set()
+        if self._session is not None:
+            self._session.close()  # ends the consumer's blocking recv()
+        for thread in self._threads:
+            thread.join()
+        self._threads = []
+        self._session = None
+
+    def __enter__(self) -> "Receiver":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def stats(self) -> ReceiverStats:
+        """A snapshot of the counts."""
+        return self._stats.copy()
+
+    @property
+    def host_alive(self) -> bool:
+        with self._hosts_lock:
+            return bool(self._hosts)
+
+    @property
+    def body_id(self) -> int | None:
+        """The id of the body followed, None before the first one."""
+        return self._body_id
+
+    # -- threads --------------------------------------------------------------------------
+
+    def _consume(self, subscriber: zenoh.Subscriber) -> None:
+        while True:
+            try:
+                sample = subscriber.recv()
+            except zenoh.ZError:  # the session was closed
+                return
+            try:
+                self._handle(sample.payload.to_bytes())
+            except Exception:  # a bug must not silence the link; it is logged and counted
+                self._stats.callback_errors += 1
+                log.exception("receiver: frame handling failed")
+
+    def _handle(self, data: bytes) -> None:
+        now = time.time()
+        stats = self._stats
+        stats.received += 1
+        try:
+            frame = decode(data, source=self.key)
+        except FrameError as e:
+            self._drop("malformed", e)
+            stats.malformed[e.reason] += 1
+            return
+        if self._new_stream:
+            self._new_stream = False
+            self._last_seq = None
+            self._delay_floor.reset()
+        if self._last_seq is not None:
+            if frame.seq == self._last_seq:
+                return self._drop("duplicate")
+            if frame.seq < self._last_seq:
+                return self._drop("out_of_order")
+            missing = frame.seq - self._last_seq - 1
+            if missing:
+                stats.lost += missing
+                stats.gaps += 1
+                log.debug("receiver: %d frames missing before seq %d", missing, frame.seq)
+                self._call(self._on_gap, missing)
+        self._last_seq = frame.seq
+        self._last_activity = time.monotonic()
+        if self._stalled:
+            self._stalled = False
+            log.info("receiver: frames flow again")
+        delay = now - frame.send_time
+        if delay - self._delay_floor.update(delay, self._last_activity) > self.settings.max_delay:
+            return self._drop("too_late")
+        body = self._follow(frame)
+        if body is None:
+            return self._drop("no_body")
+        stats.delivered += 1
+        self._call(self._on_frame, SkeletonFrame(frame.seq, frame.capture_time, frame.send_time,
+                                                 now, body.id, body.positions,
+                                                 body.orientations, body.tracking))
+
+    def _follow(self, frame: WireFrame) -> Body | None:
+        now = self._last_activity
+        for body in frame.bodies:
+            if body.id == self._body_id:
+                self._body_seen = now
+                return body
+        if not frame.bodies or (self._body_id is not None
+                                and now - self._body_seen < self.settings.switch_body_after):
+            return None
+        body = _pick_body(frame.bodies)
+        log.info("receiver: following body %d (was %s)", body.id, self._body_id)
+        self._body_id, self._body_seen = body.id, now
+        return body
+
+    def _watch(self) -> None:
+        period = min(0.1, self.settings.stall_after / 4)
+        while not self._closing.wait(period):
+            idle = time.monotonic() - self._last_activity
+            if self.host_alive and not self._stalled and idle > self.settings.stall_after:
+                self._stalled = True
+                self._stats.stalls += 1
+                log.warning("receiver: no frame for %.1f s while the host is alive", idle)
+                self._call(self._on_stall, idle)
+
+    def _on_token(self, sample: zenoh.Sample) -> None:
+        key = str(sample.key_expr)
+        with self._hosts_lock:
+            had = bool(self._hosts)
+            if sample.kind == zenoh.SampleKind.PUT:
+                self._hosts.add(key)
+            else:
+                self._hosts.discard(key)
+            has = bool(self._hosts)
+        if self._closing.is_set() or had == has:
+            return
+        if has:
+            log.info("receiver: host %s present", key)
+            self._new_stream = True
+            self._last_activity = time.monotonic()  # a stall counts from the host's arrival
+            self._call(self._on_host_back)
+        else:
+            log.warning("receiver: host %s gone", key)
+            self._stats.host_losses += 1
+            self._call(self._on_host_lost)
+
+    # -- helpers --------------------------------------------------------------------------
+
+    def _drop(self, reason: str, error: FrameError | None = None) -> None:
+        self._stats.dropped[reason] += 1
+        what = f"{reason}:{error.reason}" if error else reason
+        if what not in self._warned:  # the first of each kind is worth a line; then count
+            self._warned.add(what)
+            log.warning("receiver: frame dropped (%s)%s", what, f": {error}" if error else "")
+
+    def _call(self, callback: Callable | None, *args: object) -> None:
+        if callback is None:
+            return
+        try:
+            callback(*args)
+        except Exception:  # exceptions in callbacks must not kill the receiver's threads
+            self._stats.callback_errors += 1
+            log.exception("receiver: callback %s failed", getattr(callback, "__name__", callback))

@@ -1,0 +1,61 @@
+"""Kinect v2 through pykinect2 (Windows, Kinect for Windows SDK 2.0; the ``kinect2`` extra).
+
+Kinect v2 is the project's joint set: joints, quaternions (w, x, y, z) and tracking states
+pass through unchanged; only the end joints' orientations, which the SDK leaves empty, stay
+zero as in the recordings.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Any, Iterator
+
+import numpy as np
+
+from poppy_coach.analysis.skeleton import N_JOINTS
+from poppy_coach.errors import InputError
+from poppy_coach.link.sources.base import Capture
+from poppy_coach.link.wire import Body
+
+TICKS_PER_SECOND = 10_000_000  # the SDK's relative_time is in 100 ns ticks
+
+
+def kinect2_body(body: Any) -> Body:
+    """A pykinect2 body (``.tracking_id``, ``.joints[j].Position`` / ``.TrackingState``,
+    ``.joint_orientations[j].Orientation``) as a Body."""
+    positions = np.empty((N_JOINTS, 3))
+    orientations = np.empty((N_JOINTS, 4))
+    tracking = np.empty(N_JOINTS, dtype=np.uint8)
+    for j in range(N_JOINTS):
+        p, q = body.joints[j].Position, body.joint_orientations[j].Orientation
+        positions[j] = p.x, p.y, p.z
+        orientations[j] = q.w, q.x, q.y, q.z
+        tracking[j] = body.joints[j].TrackingState
+    return Body(int(body.tracking_id), positions, orientations, tracking)
+
+
+class Kinect2Source:
+    """Bodies tracked by a Kinect v2, as the SDK delivers them (30 fps)."""
+
+    live = True
+    name = "kinect2"
+
+    def __init__(self) -> None:
+        try:
+            from pykinect2 import PyKinectRuntime, PyKinectV2
+        except ImportError as e:
+            raise InputError("kinect2", f"pykinect2 is not installed ({e}); "
+                                        "pip install 'poppy-coach[kinect2]' (Windows)") from None
+        self._runtime = PyKinectRuntime.PyKinectRuntime(PyKinectV2.FrameSourceTypes_Body)
+
+    def captures(self) -> Iterator[Capture]:
+        while True:
+            if not self._runtime.has_new_body_frame():
+                time.sleep(0.002)
+                continue
+            frame = self._runtime.get_last_body_frame()
+            bodies = tuple(kinect2_body(b) for b in frame.bodies if b.is_tracked)
+            yield Capture(frame.relative_time / TICKS_PER_SECOND, bodies)
+
+    def close(self) -> None:
+        self._runtime.close()

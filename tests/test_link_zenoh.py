@@ -1,0 +1,254 @@
+"""Host -> receiver over zenoh on loopback (tcp/127.0.0.1, a free port, scouting off)."""
+
+from __future__ import annotations
+
+import os
+import queue
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from poppy_coach.analysis.skeleton import N_JOINTS, Joint, Tracking
+from poppy_coach.link.host import Host
+from poppy_coach.link.receiver import Receiver, ReceiverSettings
+from poppy_coach.link.recorder import record
+from poppy_coach.link.sources import RecordingSource
+from poppy_coach.link.wire import Body, SkeletonFrame, encode
+from poppy_coach.link.zenoh_session import (free_tcp_port, loopback_link, open_session,
+                                            skeleton_key)
+from poppy_coach.paths import PROJECT_DIR, SHARED_DATA_DIR
+from poppy_coach.recordings import read_recording
+
+KERAAL = SHARED_DATA_DIR / "keraal" / "kinect" / "RTK" / "G3-RTK-C-1.txt"
+WAIT = 10.0  # generous bound for events that normally take milliseconds
+
+
+@pytest.fixture(scope="module")
+def recording():
+    if not KERAAL.exists():
+        pytest.skip(f"{KERAAL} absent (shared data not installed)")
+    return read_recording(KERAAL)
+
+
+@pytest.fixture
+def port():
+    return free_tcp_port()
+
+
+class Events:
+    """Collects the receiver's callbacks for the test to wait on."""
+
+    def __init__(self):
+        self.frames: list[SkeletonFrame] = []
+        self.queue: queue.Queue = queue.Queue()
+
+    def on_frame(self, frame: SkeletonFrame) -> None:
+        self.frames.append(frame)
+        self.queue.put(("frame", time.monotonic()))
+
+    def on_host_lost(self) -> None:
+        self.queue.put(("lost", time.monotonic()))
+
+    def on_host_back(self) -> None:
+        self.queue.put(("back", time.monotonic()))
+
+    def on_stall(self, seconds: float) -> None:
+        self.queue.put(("stall", time.monotonic()))
+
+    def wait_for(self, kind: str, timeout: float = WAIT) -> float:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                got, at = self.queue.get(timeout=max(0.0, deadline - time.monotonic()))
+            except queue.Empty:
+                raise AssertionError(f"no {kind!r} within {timeout} s") from None
+            if got == kind:
+                return at
+
+    def receiver(self, link, **settings) -> Receiver:
+        return Receiver(link, self.on_frame, self.on_host_lost, self.on_host_back,
+                        self.on_stall, settings=ReceiverSettings(**settings))
+
+
+def _run_host(port: int, source, **kwargs) -> tuple[Host, threading.Thread, object]:
+    link = loopback_link(port, listen=False)
+    session = open_session(link, lease=link.host_lease)
+    host = Host(session, source, site=link.site, robot=link.robot, wait_for_receiver=WAIT,
+                **kwargs)
+    thread = threading.Thread(target=host.run)
+    thread.start()
+    return host, thread, session
+
+
+def test_frames_arrive_in_order_and_equal(recording, port):
+    events = Events()
+    with events.receiver(loopback_link(port, listen=True)) as receiver:
+        host, thread, session = _run_host(port, RecordingSource([recording]), speed=10.0)
+        thread.join(WAIT * 3)
+        session.close()  # the host leaves: its token goes with its session
+        events.wait_for("lost")
+        stats = receiver.stats
+    assert host.stats.published == recording.n_frames
+    assert stats.delivered == stats.received == recording.n_frames, stats
+    assert stats.lost == 0 and not stats.dropped
+    assert [f.seq for f in events.frames] == list(range(recording.n_frames))
+    for f, t, p, q, s in zip(events.frames, recording.timestamps, recording.positions,
+                             recording.orientations, recording.tracking):
+        assert f.capture_time == t and f.send_time <= f.receive_time
+        np.testing.assert_array_equal(f.positions, p.astype(np.float32))
+        np.testing.assert_array_equal(f.orientations, q.astype(np.float32))
+        np.testing.assert_array_equal(f.tracking, s)
+
+
+def _body(body_id: int, tracked: int = N_JOINTS, z: float = 2.0) -> Body:
+    p = np.zeros((N_JOINTS, 3))
+    p[:, 2] = z
+    p[:, 1] = np.arange(N_JOINTS) * 0.01
+    q = np.zeros((N_JOINTS, 4))
+    q[:, 0] = 1.0
+    s = np.full(N_JOINTS, Tracking.INFERRED, dtype=np.uint8)
+    s[:tracked] = Tracking.TRACKED
+    return Body(body_id, p, q, s)
+
+
+class RawPublisher:
+    """Publishes hand-made frames (or bytes) on the skeleton key, after a receiver matches."""
+
+    def __init__(self, port: int):
+        link = loopback_link(port, listen=False)
+        self.session = open_session(link)
+        self.publisher = self.session.declare_publisher(skeleton_key(link.site, link.robot))
+        deadline = time.monotonic() + WAIT
+        while not self.publisher.matching_status:
+            assert time.monotonic() < deadline, "no receiver matched"
+            time.sleep(0.01)
+
+    def put(self, seq: int | bytes, bodies=(), send_delay: float = 0.0) -> None:
+        data = seq if isinstance(seq, bytes) else encode(seq, seq / 30, time.time() - send_delay,
+                                                          list(bodies))
+        self.publisher.put(data)
+        time.sleep(0.003)
+
+    def close(self) -> None:
+        self.session.close()
+
+
+def test_bad_duplicate_out_of_order_and_late_frames_are_dropped_and_counted(port):
+    events = Events()
+    gaps = []
+    receiver = Receiver(loopback_link(port, listen=True), events.on_frame,
+                        on_gap=gaps.append, settings=ReceiverSettings(ring_size=64))
+    with receiver:
+        raw = RawPublisher(port)
+        try:
+            body = [_body(3)]
+            for seq in (0, 1, 1, 0):
+                raw.put(seq, body)
+            raw.put(b"not a frame, though as long as a frame header is")
+            raw.put(encode(2, 0.1, time.time(), body)[:-5])  # truncated
+            raw.put(5, body)  # 2, 3, 4 missing
+            raw.put(6, body, send_delay=5.0)  # five seconds late
+            raw.put(7, [])  # nobody in view
+            raw.put(8, body)
+            deadline = time.monotonic() + WAIT
+            while receiver.stats.received < 10 and time.monotonic() < deadline:
+                time.sleep(0.01)
+        finally:
+            raw.close()
+        stats = receiver.stats
+    assert [f.seq for f in events.frames] == [0, 1, 5, 8]
+    assert stats.received == 10 and stats.delivered == 4
+    assert stats.dropped == {"duplicate": 1, "out_of_order": 1, "malformed": 2,
+                             "too_late": 1, "no_body": 1}
+    assert stats.malformed == {"magic": 1, "length": 1}
+    assert stats.lost == 3 and stats.gaps == 1 and gaps == [3]
+
+
+def test_the_tracked_body_is_followed_by_id(port):
+    events = Events()
+    receiver = Receiver(loopback_link(port, listen=True), events.on_frame,
+                        settings=ReceiverSettings(ring_size=64, switch_body_after=0.3))
+    with receiver:
+        raw = RawPublisher(port)
+        try:
+            raw.put(0, [_body(11, tracked=10), _body(22, tracked=20)])  # 22: better tracked
+            raw.put(1, [_body(22, tracked=5), _body(11, tracked=25)])  # still 22, by id
+            raw.put(2, [_body(11, tracked=25)])  # 22 out of view: not switched yet
+            time.sleep(0.5)
+            raw.put(3, [_body(11, tracked=25)])  # 22 gone long enough: follow 11
+            raw.put(4, [_body(33, tracked=25, z=1.0), _body(11, tracked=3)])
+            deadline = time.monotonic() + WAIT
+            while receiver.stats.received < 5 and time.monotonic() < deadline:
+                time.sleep(0.01)
+        finally:
+            raw.close()
+        stats = receiver.stats
+    assert [(f.seq, f.body_id) for f in events.frames] == [(0, 22), (1, 22), (3, 11), (4, 11)]
+    assert stats.dropped == {"no_body": 1}
+    assert receiver.body_id == 11
+
+
+def _host_process(port: int, path) -> subprocess.Popen:
+    env = dict(os.environ, PYTHONPATH=str(PROJECT_DIR))
+    return subprocess.Popen(
+        [sys.executable, "-m", "poppy_coach.cli", "host", str(path), "--loop", "--speed", "1",
+         "--site", "test", "--connect", f"tcp/127.0.0.1:{port}", "--config", os.devnull],
+        env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def test_host_liveliness_exit_freeze_and_return(recording, port):
+    events = Events()
+    link = loopback_link(port, listen=True)
+    with events.receiver(link, stall_after=0.5) as receiver:
+        host = _host_process(port, KERAAL)
+        try:
+            events.wait_for("back", timeout=30)
+            events.wait_for("frame")
+            host.send_signal(signal.SIGSTOP)  # frozen: only the lease can tell
+            frozen = time.monotonic()
+            stalled = events.wait_for("stall")
+            lost = events.wait_for("lost")
+            host.send_signal(signal.SIGCONT)  # it comes back and resumes
+            events.wait_for("back")
+            events.wait_for("frame")
+            host.terminate()  # a clean exit: noticed at once
+            exited = time.monotonic()
+            lost_after_exit = events.wait_for("lost")
+            host.wait(WAIT)
+        finally:
+            host.kill()
+            host.wait()
+        stats = receiver.stats
+    print(f"frozen host: stall after {stalled - frozen:.2f} s, lost after {lost - frozen:.2f} s "
+          f"(lease {link.host_lease} s); exited host lost after "
+          f"{(lost_after_exit - exited) * 1000:.0f} ms")
+    assert stalled < lost  # frames stop before the lease runs out
+    assert lost - frozen <= 2 * link.host_lease  # noticed within the host's lease, not 10 s
+    assert lost_after_exit - exited < link.host_lease / 2  # an exit does not wait for it
+    assert stats.host_losses == 2 and stats.stalls >= 1
+    assert not stats.dropped.get("out_of_order")  # the resumed stream continues in order
+
+
+def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path):
+    out = tmp_path / "demo.jsonl"
+    result = {}
+    recorder = threading.Thread(
+        target=lambda: result.update(r=record(loopback_link(port, listen=True), out)))
+    recorder.start()
+    host, thread, session = _run_host(port, RecordingSource([recording]), speed=10.0)
+    thread.join(WAIT * 3)
+    session.close()
+    recorder.join(WAIT)
+    assert not recorder.is_alive()
+    assert result["r"].frames == recording.n_frames
+    saved = read_recording(out)
+    np.testing.assert_allclose(saved.timestamps, recording.timestamps, atol=1e-6)
+    np.testing.assert_allclose(saved.positions, recording.positions, atol=1e-6)
+    np.testing.assert_allclose(saved.orientations, recording.orientations, atol=1e-6)
+    np.testing.assert_array_equal(saved.tracking, recording.tracking)
+    assert saved.positions[:, Joint.Head].shape == (recording.n_frames, 3)
