@@ -1,7 +1,7 @@
-"""Commands of the session area: the configuration, the therapist's report, a benchmark.
+"""Commands of the session area: configuration, report, service, demo, parts benchmark.
 
 Each command is one ``_add_<name>(commands)`` function called by ``register``; add new ones
-(serve, demo) the same way.
+the same way.
 """
 
 from __future__ import annotations
