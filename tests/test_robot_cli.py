@@ -1,0 +1,58 @@
+"""The robot commands, run in-process with --simulator dummy."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from poppy_coach.cli import main
+from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.robot import Move, load_move, save_move
+
+KERAAL_POPPY = SHARED_DATA_DIR / "keraal" / "poppy"
+
+
+@pytest.fixture
+def motions(tmp_path):
+    times = np.linspace(0, 1, 26)
+    save_move(Move(times, ("r_shoulder_y",), -30 * times[:, None]), "lift", tmp_path)
+    return tmp_path
+
+
+def test_motions_lists_durations(motions, capsys):
+    assert main(["motions", "--motions-dir", str(motions)]) == 0
+    out = capsys.readouterr().out
+    assert "lift" in out and "1.00 s" in out
+
+
+def test_play_a_move_on_the_dummy(motions, capsys):
+    args = ["play", "lift", "--simulator", "dummy", "--motions-dir", str(motions)]
+    assert main(args + ["--speed", "4", "--mirror", "--reverse"]) == 0
+    assert "played lift" in capsys.readouterr().out
+
+
+def test_play_refuses_bad_input(motions, capsys):
+    args = ["--simulator", "dummy", "--motions-dir", str(motions)]
+    assert main(["play", "nothing"] + args) == 2
+    assert "no such move" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["play", "lift", "--speed", "0"] + args)
+
+
+@pytest.mark.skipif(not KERAAL_POPPY.exists(), reason=f"KERAAL robot data absent ({KERAAL_POPPY})")
+def test_import_keraal_then_play_an_exercise(tmp_path, capsys):
+    assert main(["import-keraal", str(KERAAL_POPPY), "--motions-dir", str(tmp_path)]) == 0
+    assert (tmp_path / "ELK.exercise.json").exists()
+    capsys.readouterr()
+    assert main(["play", "ELK", "--simulator", "dummy", "--speed", "20", "--lang", "fr",
+                 "--motions-dir", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "Levez le bras droit bien tendu." in out and "played ELK" in out
+
+
+def test_teach_on_a_still_dummy_says_nothing_moved(tmp_path, capsys):
+    code = main(["teach", "still", "--simulator", "dummy", "--parts", "right_arm",
+                 "--max-duration", "0.3", "--motions-dir", str(tmp_path)])
+    assert code == 2
+    assert "no motion recorded" in capsys.readouterr().err
+    assert not (tmp_path / "still.json").exists()
