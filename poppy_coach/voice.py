@@ -70,7 +70,7 @@ class Voice:
         elif self._executable is None:
             self.mute_reason = f"{executable} was not found on PATH"
         else:
-            self.mute_reason = None
+            self.mute_reason = self._check_voice()
         if self.mute_reason:
             log.warning("voice is mute (%s): sentences are only logged", self.mute_reason)
         if self.wav_dir:
@@ -87,6 +87,24 @@ class Voice:
         self._closed = False
         self._worker = threading.Thread(target=self._run, name="voice", daemon=True)
         self._worker.start()
+
+    def _check_voice(self) -> str | None:
+        """Try the voice once (espeak-ng -q: no sound); fall back to the language's default.
+
+        Returns why the voice is mute, or None when a voice works.
+        """
+        for voice in dict.fromkeys((self.voice, DEFAULT_VOICES[self.language])):
+            try:
+                done = subprocess.run([self._executable, "-q", "-v", voice, "."],
+                                      capture_output=True, timeout=10)
+            except (OSError, subprocess.TimeoutExpired) as e:
+                return f"espeak-ng does not run: {e}"
+            if done.returncode == 0:
+                if voice != self.voice:
+                    log.warning("espeak-ng voice %r does not work, using %r", self.voice, voice)
+                    self.voice = voice
+                return None
+        return f"espeak-ng has no working voice for {self.language!r}"
 
     @classmethod
     def from_config(cls, config: Config) -> "Voice":

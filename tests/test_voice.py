@@ -104,3 +104,12 @@ def test_cancel_cuts_the_queue(tmp_path):
         voice.cancel()
         assert voice.wait_idle(10)
         assert len(voice.history) < 20
+
+
+@needs_espeak
+def test_unknown_voice_falls_back_to_the_language_default(tmp_path, caplog):
+    with Voice("fr", voice="zzz", wav_dir=tmp_path) as voice:
+        assert not voice.mute and voice.voice == "fr-fr"
+        voice.say("Bonjour.")
+        assert voice.wait_idle(30) and voice.history[0].spoken
+    assert "zzz" in caplog.text
