@@ -171,3 +171,12 @@ def test_failure_to_open_names_the_port_and_the_motors():
     message = str(e.value)
     assert "/dev/ttyNOPE" in message and "after 2 attempts" in message
     assert all(str(i) in message for i in (33, 44, 45, 46, 55, 56))
+
+
+def test_a_new_monitor_replaces_the_one_started_with_the_robot(watched):
+    from poppy_coach.robot import SafetyMonitor
+    robot, warnings, stops = watched
+    mine = []
+    SafetyMonitor(robot, on_stop=mine.append, period=0.02).start()
+    robot.fault("test fault")
+    assert mine == ["test fault"] and stops == []

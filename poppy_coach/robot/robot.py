@@ -200,6 +200,10 @@ class Robot:
         """Call ``listener(reason)`` after a fault stopped the robot."""
         self._fault_listeners.append(listener)
 
+    def remove_fault_listener(self, listener: Callable[[str], None]) -> None:
+        if listener in self._fault_listeners:
+            self._fault_listeners.remove(listener)
+
     def fault(self, reason: str, exc: BaseException | None = None,
               source: PlayHandle | None = None) -> None:
         """A motor or bus failure: stop the motion, hold the posture if possible, report.

@@ -27,7 +27,9 @@ GLITCH_AT = 60.0
 
 
 class SafetyMonitor:
-    """Watches the robot from its own thread.
+    """Watches the robot from its own thread (``start()``; :func:`open_robot` starts one).
+
+    Creating a monitor for a robot replaces the robot's current one (``robot.safety``).
 
     :param on_warning: ``on_warning(motor, temperature)``, once per motor each time it
         reaches ``warn_at`` (for a spoken warning); re-armed below ``warn_at - 2``.
@@ -54,6 +56,8 @@ class SafetyMonitor:
         self._bus_lost = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        if robot.safety is not None:  # one monitor per robot: this one replaces it
+            robot.safety.stop()
         robot.add_fault_listener(self._report_stop)
         robot.safety = self
 
@@ -66,6 +70,7 @@ class SafetyMonitor:
 
     def stop(self) -> None:
         self._stop.set()
+        self.robot.remove_fault_listener(self._report_stop)
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(5.0)
 
