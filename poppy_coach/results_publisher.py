@@ -78,6 +78,26 @@ class ResultsPublisher:
         return key
 
 
+class PublishedRecords:
+    """Session records that name the publisher's session after each new record file.
+
+    Hand this to the coach instead of the ``SessionRecords`` it wraps: the results on zenoh
+    then carry the record file's name (``<patient>_<date>_<time>``) as their session id.
+    """
+
+    def __init__(self, records: Any, publisher: ResultsPublisher):
+        self.records = records
+        self.publisher = publisher
+
+    def open_session(self, patient: str, started: datetime) -> Any:
+        log = self.records.open_session(patient, started)
+        self.publisher.begin_session(log.path.stem, patient=patient)
+        return log
+
+    def __getattr__(self, name: str) -> Any:  # paths(), data_dir... of the wrapped records
+        return getattr(self.records, name)
+
+
 def _chunk(text: str) -> str:
     """One zenoh key chunk: no '/', and none of the wildcard or special characters."""
     chunk = re.sub(r"[/*$#?\s]+", "-", str(text)).strip("-")

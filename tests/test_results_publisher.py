@@ -6,7 +6,9 @@ import time
 import numpy as np
 import pytest
 
-from poppy_coach.results_publisher import FORMAT, ResultsPublisher, results_prefix
+from poppy_coach.records import SessionRecords
+from poppy_coach.results_publisher import (FORMAT, PublishedRecords, ResultsPublisher,
+                                          results_prefix)
 
 zenoh = pytest.importorskip("zenoh")
 
@@ -69,3 +71,22 @@ def test_key_chunks_are_sanitised():
     assert results_prefix("a/b", "r*1") == "poppy-coach/a-b/r-1/results"
     with pytest.raises(ValueError):
         results_prefix("//", "x")
+
+
+def test_published_records_name_the_session_after_the_record_file(tmp_path):
+    class Recorder:
+        def __init__(self):
+            self.keys = []
+
+        def put(self, key, payload, **kwargs):
+            self.keys.append(key)
+
+    from datetime import datetime, timezone
+
+    zenoh_session = Recorder()
+    publisher = ResultsPublisher(zenoh_session, "site", "robot")
+    records = PublishedRecords(SessionRecords(tmp_path), publisher)
+    with records.open_session("p9", datetime(2026, 5, 1, 8, 0, 0, tzinfo=timezone.utc)) as log:
+        publisher.publish("repetition", {"global_score": 70.0})
+    assert zenoh_session.keys == [f"{results_prefix('site', 'robot')}/{log.path.stem}/1"]
+    assert publisher.patient == "p9" and records.paths() == [log.path]
