@@ -146,11 +146,6 @@ class Config:
     service: ServiceConfig = field(default_factory=ServiceConfig)
     source: str | None = field(default=None, compare=False)  # the file read, if any
 
-    @property
-    def speech_voice(self) -> str:
-        """The espeak-ng voice to use: voice.language, else the session language's default."""
-        return self.voice.language or {"fr": "fr-fr", "en": "en-gb"}[self.session.language]
-
 
 _HINTS = {cls: typing.get_type_hints(cls) for cls in
           (ExerciseEntry, RobotConfig, LinkConfig, SessionConfig, VoiceConfig, ButtonConfig,

@@ -63,7 +63,6 @@ def test_values_read_and_paths_relative_to_the_file(tmp_path):
     assert config.session.programme == [cfg.ExerciseEntry("RTK", 5)]
     assert config.voice.wav_dir == str(tmp_path / "wavs")
     assert config.records.data_dir == "/srv/poppy"
-    assert config.speech_voice == "en-gb"
     assert config.source == str(path)
 
 
