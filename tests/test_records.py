@@ -29,7 +29,7 @@ def repetition(n, score, error=None):
             "advice_given": None}
 
 
-def write_session(records, patient="p042", started=STARTED, data_dir=None):
+def write_session(records, patient="p042", started=STARTED):
     log = records.open_session(patient, started)
     log.append({"type": "session_start", "patient": patient,
                 "programme": [{"exercise": "CTK", "repetitions": 3}]})
@@ -118,7 +118,7 @@ def test_repetition_without_a_score_is_an_error(tmp_path):
     log = write_session(SessionRecords(tmp_path))
     log.append({"type": "repetition", "exercise": "CTK", "repetition": 1})
     log.close()
-    with pytest.raises(RecordsError, match="global_score.*|line 3"):
+    with pytest.raises(RecordsError, match="line 3: repetition record needs .global_score."):
         read_session(log.path)
 
 
