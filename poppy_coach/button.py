@@ -148,22 +148,21 @@ class SessionButton:
 
     def _held(self) -> None:
         with self._lock:
-            if self._consumed:
+            if self._consumed or self._pressed_at is None:
                 return
             self._consumed = True
         self.handlers(PressKind.VERY_LONG)
 
     def _released(self) -> None:
+        # when_held and when_released run in different gpiozero threads: whichever takes the
+        # press first (under the lock) reports it, the other sees it consumed.
         with self._lock:
             pressed_at, consumed = self._pressed_at, self._consumed
-            self._pressed_at = None
+            self._pressed_at, self._consumed = None, True
         if consumed or pressed_at is None:
             return
-        kind = classify_press(time.monotonic() - pressed_at, self.long_press,
-                              self.very_long_press)
-        # A release past very_long_press without when_held having fired (a late callback
-        # thread) still counts once.
-        self.handlers(kind)
+        self.handlers(classify_press(time.monotonic() - pressed_at, self.long_press,
+                                     self.very_long_press))
 
     def close(self) -> None:
         self._button.close()
