@@ -120,7 +120,8 @@ class Session:
 
     @property
     def started(self) -> datetime:
-        return datetime.fromisoformat(self.header["started"])
+        """The start time, in UTC (a header without a zone is taken as UTC)."""
+        return _as_utc(datetime.fromisoformat(self.header["started"]))
 
     @property
     def complete(self) -> bool:
