@@ -162,3 +162,11 @@ def test_no_motion_during_a_safety_stop(robot):
         MovePlayer(robot).play(recorded())
     robot.clear_safety_stop()
     assert MovePlayer(robot).play(recorded(), 8).wait(5)
+
+
+def test_a_new_motion_stops_the_running_one(robot):
+    first = MovePlayer(robot).play(recorded(length=3.0))
+    time.sleep(0.3)
+    second = robot.rest()
+    assert first.wait(1.0) and first.stopped
+    assert second.wait(5.0) and not second.stopped and robot.motion is None

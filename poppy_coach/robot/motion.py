@@ -41,6 +41,7 @@ class PlayHandle:
         self.stopped = False
         # (label, monotonic time at which the segment's clock read 0), for timing checks
         self.segments: list[tuple[str, float]] = []
+        self.missing: set[str] = set()  # motors of the moves that the robot does not have
         self._body = body
         self._stop = threading.Event()
         self._running = threading.Event()
@@ -170,8 +171,9 @@ def run_move(h: PlayHandle, move, speed: float = 1.0,
     """
     robot = h.robot
     motors = [m for m in move.motors if m in robot.limits]
-    missing = [m for m in move.motors if m not in robot.limits]
+    missing = [m for m in move.motors if m not in robot.limits and m not in h.missing]
     if missing:
+        h.missing.update(missing)  # said once per motion, not at every step
         log.warning("%s: the robot has no motors %s; they are left out", h.name, missing)
     columns = [move.motors.index(m) for m in motors]
     robot.set_compliant(motors, False)

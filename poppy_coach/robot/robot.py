@@ -133,16 +133,22 @@ class Robot:
         Refused (RobotBusy) during a safety stop, unless ``force`` (the safety stop's own
         move to the safe posture).
         """
+        self._check_allowed(force)
+        self.stop_motion()  # outside the lock: the ending motion takes it to unregister
         with self._lock:
-            if self._closed:
-                raise RobotBusy("the robot is closed")
-            if self._refusal and not force:
-                raise RobotBusy(f"the robot is in a safety stop: {self._refusal}")
-            self.stop_motion()
+            self._check_allowed(force)
+            if self._motion is not None:  # started meanwhile by another thread
+                self._motion.stop()
             self._clipped = set()
             handle = PlayHandle(self, name, body, rate or self.rate)
             self._motion = handle
             return handle.start()
+
+    def _check_allowed(self, force: bool) -> None:
+        if self._closed:
+            raise RobotBusy("the robot is closed")
+        if self._refusal and not force:
+            raise RobotBusy(f"the robot is in a safety stop: {self._refusal}")
 
     @property
     def motion(self) -> PlayHandle | None:
