@@ -197,3 +197,16 @@ def test_sub_manifold_and_signature():
     assert ProductManifold.from_signature(M.signature()) == M
     with pytest.raises(ValueError):
         ProductManifold.from_signature(np.array([0]))
+
+
+def test_transport_mixture_covariance_matches_dense_transport():
+    rng = np.random.default_rng(5)
+    for m in (M, ProductManifold([Sphere3(), Sphere3()]), ProductManifold([Euclidean(2)])):
+        src = m.project(rng.normal(size=(4, m.ambient_dim)))
+        dst = m.project(rng.normal(size=(6, m.ambient_dim)))
+        a = rng.normal(size=(4, m.tangent_dim, m.tangent_dim))
+        covs = a @ np.swapaxes(a, 1, 2)
+        w = rng.random((6, 4))
+        t = m.transport_matrix(src[None], dst[:, None])  # (6, 4, d, d)
+        expected = np.einsum("mk,mkij->mij", w, t @ covs[None] @ np.swapaxes(t, -1, -2))
+        np.testing.assert_allclose(m.transport_mixture_covariance(w, covs, src, dst), expected, atol=1e-12)

@@ -112,8 +112,7 @@ def _gmr_block(gmm, out_sub, t, input_factor, in_sub, mu_in, mu_out, gain, cond_
                     max_iter, np.max(np.linalg.norm(step, axis=-1)))
     # Law of total covariance at the estimate: transported component covariances plus the
     # spread of the component predictions around the combined one.
-    transport = out_sub.transport_matrix(mu_out[None], x[:, None])  # (M, K, d, d)
-    moved = transport @ cond_cov[None] @ np.swapaxes(transport, -1, -2)
-    spread = pred[..., :, None] * pred[..., None, :]
-    total = np.einsum("mk,mkij->mij", h, moved + spread) - step[:, :, None] * step[:, None, :]
+    weighted = pred * np.sqrt(h)[..., None]
+    total = (out_sub.transport_mixture_covariance(h, cond_cov, mu_out, x)
+             + np.swapaxes(weighted, 1, 2) @ weighted - step[:, :, None] * step[:, None, :])
     return x, 0.5 * (total + np.swapaxes(total, 1, 2))

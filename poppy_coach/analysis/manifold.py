@@ -319,6 +319,39 @@ class ProductManifold:
             t[..., rows, cols] = blocks
         return t
 
+    def transport_mixture_covariance(
+        self, weights: np.ndarray, covs: np.ndarray, from_bases: np.ndarray, to_bases: np.ndarray
+    ) -> np.ndarray:
+        """sum_k w_mk T_mk C_k T_mk^T -> (M, tangent, tangent): covariances C_k (K, d, d) at
+        from_bases (K, ambient) moved to each of to_bases (M, ambient) and mixed with
+        weights (M, K). T_mk = transport_matrix(from_k, to_m) is block-diagonal, so the sum is
+        taken block by block without forming the (M, K, d, d) transported matrices."""
+        w = np.asarray(weights, dtype=float)
+        covs = np.asarray(covs, dtype=float)
+        grouped = np.concatenate((self._eu_tan, self._s3_tan.ravel()))
+        c = covs[:, grouped[:, None], grouped[None, :]]
+        ne, nj = self._eu_tan.size, self._s3_tan.shape[0]
+        k = len(covs)
+        out = np.empty((len(w), self.tangent_dim, self.tangent_dim))
+        out[:, :ne, :ne] = np.einsum("mk,kab->mab", w, c[:, :ne, :ne])
+        if nj:
+            fb = np.asarray(from_bases, dtype=float)[:, self._s3_amb]
+            tb = np.asarray(to_bases, dtype=float)[:, self._s3_amb]
+            r = s3_transport_matrix(s3_log(tb[:, None], fb[None, :]))  # (M, K, J, 3, 3)
+            wr = r * w[:, :, None, None, None]
+            se = np.einsum("mkjab,kjbc->mjac", wr, c[:, ne:, :ne].reshape(k, nj, 3, ne))
+            out[:, ne:, :ne] = se.reshape(len(w), 3 * nj, ne)
+            out[:, :ne, ne:] = np.swapaxes(out[:, ne:, :ne], 1, 2)
+            # w R C R^T summed over k, as stacked 3 x 3 matmuls (faster than one einsum):
+            # left = w R C with rows (i, a), then right-multiplied block by block by R^T.
+            m, d3 = len(w), 3 * nj
+            left = wr @ c[None, :, ne:, ne:].reshape(1, k, nj, 3, d3)  # (M, K, J, 3, 3J)
+            left = left.reshape(m, k, d3, nj, 3).transpose(0, 1, 3, 2, 4)  # (M, K, J, 3J, 3)
+            ss = (left @ np.swapaxes(r, -1, -2)).sum(1)  # (M, J, 3J, 3)
+            out[:, ne:, ne:] = ss.transpose(0, 2, 1, 3).reshape(m, d3, d3)
+        order = self._tan_order
+        return out[:, order[:, None], order[None, :]]
+
     def project(self, x: np.ndarray) -> np.ndarray:
         """x with each quaternion factor renormalised to unit norm."""
         x = np.array(x, dtype=float)
