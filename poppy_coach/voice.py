@@ -71,8 +71,9 @@ class Voice:
             self.mute_reason = f"{executable} was not found on PATH"
         else:
             self.mute_reason = self._check_voice()
-        if self.mute_reason:
-            log.warning("voice is mute (%s): sentences are only logged", self.mute_reason)
+        if self.mute_reason:  # a warning unless mute was asked for
+            log.log(logging.INFO if engine == "none" else logging.WARNING,
+                    "voice is mute (%s): sentences are only logged", self.mute_reason)
         if self.wav_dir:
             self.wav_dir.mkdir(parents=True, exist_ok=True)
         # The last sentences (tests, the demo's transcript); bounded for a service that runs
