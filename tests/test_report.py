@@ -163,3 +163,18 @@ def test_report_command(data_dir, tmp_path, capsys):
     assert main(["report", str(tmp_path / "missing"), "--out", str(out),
                  "--config", str(config)]) == 2
     assert "no such file" in capsys.readouterr().err
+
+
+def test_missing_scores_and_empty_sessions_do_not_break_the_report(tmp_path):
+    records = SessionRecords(tmp_path)
+    with records.open_session("p3", T0) as log:
+        log.append({"type": "session_start", "patient": "p3"})
+        log.append({"type": "session_end", "reason": "stopped"})  # stopped before any repetition
+    with records.open_session("p3", T0 + timedelta(days=1)) as log:
+        log.append(repetition("ELK", 1, float("nan"), segments=[{"score": float("nan")}, 40]))
+    result = write_report([tmp_path], tmp_path / "out",
+                          charts=chart_module.charts_available())
+    html = result.html.read_text(encoding="utf-8")
+    assert "No repetition recorded in this session." in html
+    assert '<td class="score muted">-</td>' in html  # the NaN score
+    assert f"background:{score_hex(None)}" in html and f"background:{score_hex(40)}" in html
