@@ -1,12 +1,13 @@
 """Evaluation in the layout of the paper's Table I: every correct and erroneous recording of
 an exercise, global and body-part scores, plus detection AUC and body-part accuracy.
 
-No recording is scored by a model that saw it:
-  - a correct demo is scored by the model fitted without it (the fit's leave-one-out pass),
-    its percent calibrated on the other demos' held-out frames only;
-  - erroneous recordings are scored by the model of all correct demos (the GMM never sees an
-    erroneous recording), and their error label is predicted by a classifier refitted
-    without them; likewise for the correct demos' labels.
+No recording is scored by a model that saw it. With n correct demos there are n folds:
+fold k is the model fitted without demo k (the fit's own leave-one-out pass), its percent
+calibrated on the other demos' held-out frames only. Demo k is scored by fold k; every
+erroneous recording by every fold (the table shows the mean), so correct and erroneous
+recordings meet the same models and calibrations (as in the paper: trained on some
+executions, tested on others). Error labels are predicted by a classifier refitted without
+the recording at hand.
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from poppy_coach.analysis.assessment import assess
 from poppy_coach.analysis.classifier import CORRECT, ErrorClassifier
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import LEVELS, Calibration, ExerciseModel
@@ -42,6 +42,7 @@ class Row:
 class ExerciseResult:
     exercise: str
     rows: list[Row]
+    worst_error_by_fold: list[float]  # highest erroneous global score under each fold model
 
     @property
     def correct(self) -> list[Row]:
@@ -60,9 +61,12 @@ class ExerciseResult:
 
     @property
     def separated(self) -> bool:
-        """Every correct recording scores above every erroneous one."""
-        return min(r.global_score for r in self.correct) > max(
+        """Every correct recording scores above every erroneous one: in the table, and
+        under each fold model (demo k above every erroneous recording scored by fold k)."""
+        in_table = min(r.global_score for r in self.correct) > max(
             r.global_score for r in self.erroneous)
+        return in_table and all(r.global_score > w for r, w in
+                                zip(self.correct, self.worst_error_by_fold))
 
     @property
     def body_part_hits(self) -> tuple[int, int]:
@@ -95,28 +99,39 @@ def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
 def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
                       errors: list[tuple[str, Recording, str, str]], **hyper) -> ExerciseResult:
     """Table I rows of one exercise. ``correct``: (name, recording); ``errors``: (name,
-    recording, error code, body part). ``hyper``: ExerciseModel.fit_report's."""
+    recording, error code, body part). ``hyper``: ExerciseModel.fit_report's.
+
+    Fold k is the model fitted without correct demo k, calibrated on the other demos'
+    held-out frames. Demo k is scored by fold k; an erroneous recording by every fold (the
+    mean is reported), so that correct and erroneous recordings meet the same models.
+    """
     model, report = ExerciseModel.fit_report(
         exercise, [r for _, r in correct], [(r, e, p) for _, r, e, p in errors], **hyper)
     features = report.error_features + report.loo_features
     labels = report.error_labels + [CORRECT] * len(report.loo_features)
     n_err = len(errors)
-    rows = []
-    for k, (name, _) in enumerate(correct):
+    folds = []
+    for k in range(len(correct)):
         others = [s.frame_scores for i, s in enumerate(report.loo) if i != k]
-        calibration = Calibration(np.concatenate(others), np.zeros((0, len(LEVELS))),
-                                  np.zeros((0, len(LEVELS))))
-        pct = _percent(calibration, report.loo[k].frame_scores)
+        folds.append(Calibration(np.concatenate(others), np.zeros((0, len(LEVELS))),
+                                 np.zeros((0, len(LEVELS)))))
+    rows, fold_scores = [], []
+    for k, (name, _) in enumerate(correct):
+        pct = _percent(folds[k], report.loo[k].frame_scores)
         predicted, confidence = _held_out_label(features, labels, n_err + k,
                                                 report.loo_features[k])
         rows.append(Row(name, "correct", "", "", pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
     for k, (name, rec, error, part) in enumerate(errors):
-        a = assess(model, rec)
+        per_fold = [_percent(cal, model.score_with(core, rec)[1].frame_scores)
+                    for core, cal in zip(report.loo_cores, folds)]
+        fold_scores.append([p["global"] for p in per_fold])
+        pct = {lv: float(np.mean([p[lv] for p in per_fold])) for lv in LEVELS}
         predicted, confidence = _held_out_label(features, labels, k, report.error_features[k])
-        rows.append(Row(name, "error", error, part, a.global_score, a.body_parts, predicted,
-                        confidence))
-    return ExerciseResult(exercise, rows)
+        rows.append(Row(name, "error", error, part, pct["global"],
+                        {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
+    worst_error_by_fold = np.max(fold_scores, axis=0) if fold_scores else np.array([])
+    return ExerciseResult(exercise, rows, [float(v) for v in worst_error_by_fold])
 
 
 def _summary(result: ExerciseResult) -> str:

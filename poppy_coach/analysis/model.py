@@ -111,6 +111,7 @@ class Scored:
         start: first frame used (start detection), in the sequence given.
         alignment: DTW of the frames [start:] (x) to the ideal movement (y).
         ideal_index: (T',) ideal time step of each frame from ``start``.
+        times: (T',) the time (0..1) of those steps.
         frame_scores: (T', len(LEVELS)) per-frame log-likelihoods.
         scores: (len(LEVELS),) their means.
     """
@@ -118,6 +119,7 @@ class Scored:
     start: int
     alignment: dtw.Alignment
     ideal_index: np.ndarray
+    times: np.ndarray
     frame_scores: np.ndarray
     scores: np.ndarray
 
@@ -129,6 +131,7 @@ class FitReport:
     features and labels (by the full model)."""
 
     loo: list[Scored]
+    loo_cores: list[_Core]
     loo_features: list[np.ndarray]
     error_features: list[np.ndarray]
     error_labels: list[str]
@@ -184,13 +187,21 @@ def _score(core: _Core, poses: np.ndarray, start: int, band: float) -> Scored:
     j = alignment.index_of_x(len(x))
     t = core.ideal_times[j]
     frame = np.stack([frame_log_likelihood(core.gmm, t, x, lv) for lv in LEVELS], axis=1)
-    return Scored(start, alignment, j, frame, frame.mean(axis=0))
+    return Scored(start, alignment, j, t, frame, frame.mean(axis=0))
+
+
+CLASSIFIER_PHASES = 4  # the deviation is averaged over each quarter of the ideal movement
 
 
 def _classifier_features(core: _Core, poses: np.ndarray, scored: Scored) -> np.ndarray:
-    """A recording's summary for the classifier: mean deviation over its aligned frames."""
+    """A recording's summary for the classifier: its mean deviation from the ideal movement
+    in each phase (equal parts of the ideal time line), so that an error of one phase (the
+    left arm lifted while the right one is up) is not averaged away; (PHASES * 66,)."""
     x = poses[scored.start:]
-    return deviation(x, core.ideal_means[scored.ideal_index]).mean(axis=0)
+    dev = deviation(x, core.ideal_means[scored.ideal_index])
+    phase = np.minimum((scored.times * CLASSIFIER_PHASES).astype(int), CLASSIFIER_PHASES - 1)
+    return np.concatenate([dev[phase == p].mean(axis=0) if (phase == p).any()
+                           else np.zeros(dev.shape[1]) for p in range(CLASSIFIER_PHASES)])
 
 
 @dataclass
@@ -258,11 +269,12 @@ class ExerciseModel:
         trimmed = [x[s:] for x, s in zip(demos, starts)]
         core = _fit_core(trimmed, n_components, reg_covar, band)
         train = np.array([_score(core, x, 0, band).scores for x in trimmed])
-        loo, loo_features = [], []
+        loo, loo_cores, loo_features = [], [], []
         for k in range(len(trimmed)):
             held_out = _fit_core(trimmed[:k] + trimmed[k + 1:], n_components, reg_covar, band)
             scored = _score(held_out, trimmed[k], 0, band)
             loo.append(scored)
+            loo_cores.append(held_out)
             loo_features.append(_classifier_features(held_out, trimmed[k], scored))
         calibration = Calibration(np.concatenate([s.frame_scores for s in loo]),
                                   np.array([s.scores for s in loo]), train)
@@ -284,7 +296,7 @@ class ExerciseModel:
                 error_labels + [CORRECT] * len(loo_features))
         log.info("%s: %d components, held-out demo scores %s", exercise,
                  core.gmm.n_components_, np.round(calibration.loo_scores[:, 0], 1))
-        return model, FitReport(loo, loo_features, error_features, error_labels)
+        return model, FitReport(loo, loo_cores, loo_features, error_features, error_labels)
 
     # -- scoring ------------------------------------------------------------------------------
 
@@ -303,8 +315,12 @@ class ExerciseModel:
 
     def score(self, recording: Recording) -> tuple[np.ndarray, Scored]:
         """(poses, Scored) of a recording: start detection, alignment, log-likelihoods."""
+        return self.score_with(self._core, recording)
+
+    def score_with(self, core: _Core, recording: Recording) -> tuple[np.ndarray, Scored]:
+        """``score`` with another fit's GMM and ideal movement (the evaluation's folds)."""
         poses = features(recording)
-        return poses, _score(self._core, poses, self.start_frame(recording, poses), self.band)
+        return poses, _score(core, poses, self.start_frame(recording, poses), self.band)
 
     def percent(self, frame_scores: np.ndarray) -> dict[str, float]:
         """Per-frame level scores (T, len(LEVELS)) -> {level: percent}."""
