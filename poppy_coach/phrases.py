@@ -43,7 +43,7 @@ class PhraseBook:
     def names(self) -> list[str]:
         return sorted(self._entries)
 
-    def text(self, name: str, **fields: object) -> str:
+    def text(self, name: str, /, **fields: object) -> str:
         try:
             template = self._entries[name][self.language]
         except KeyError:
