@@ -132,3 +132,10 @@ def test_mutated_frames_only_raise_frame_error(n_bodies, draw):
             value = draw.draw(st.floats(width=32, allow_nan=True, allow_infinity=True))
             data[i:i + 4] = struct.pack("<f", value)
     _decodes_cleanly(bytes(data))
+
+
+def test_send_time_is_stamped_in_place():
+    data = bytearray(_valid_frame(1))
+    wire.stamp_send_time(data, 1234.5)
+    frame = decode(bytes(data))
+    assert frame.send_time == 1234.5 and frame.capture_time == 1.25 and frame.seq == 41

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import zenoh
 
 from poppy_coach.link.sources.base import Source
-from poppy_coach.link.wire import FrameError, encode
+from poppy_coach.link.wire import FrameError, encode, stamp_send_time
 from poppy_coach.link.zenoh_session import host_token_key, skeleton_key
 
 log = logging.getLogger(__name__)
@@ -103,10 +103,11 @@ class Host:
                 if delay < -LATE_AFTER:
                     self.stats.late += 1
             try:
-                data = encode(seq, capture.time, time.time(), capture.bodies)
+                data = bytearray(encode(seq, capture.time, 0.0, capture.bodies))
             except FrameError as e:
                 self.stats.rejected += 1
                 log.warning("host: capture %d not sent: %s", seq, e)
                 continue
-            publisher.put(data)
+            stamp_send_time(data, time.time())
+            publisher.put(bytes(data))
             self.stats.published += 1

@@ -37,6 +37,8 @@ BODY_DTYPE = np.dtype([("id", "<u8"), ("positions", "<f4", (N_JOINTS, 3)),
                        ("orientations", "<f4", (N_JOINTS, 4)), ("tracking", "u1", (N_JOINTS,)),
                        ("pad", "V3")])
 BODY_SIZE = BODY_DTYPE.itemsize  # 736
+_SEND_TIME = struct.Struct("<d")
+SEND_TIME_OFFSET = 24
 
 
 class FrameError(InputError):
@@ -154,20 +156,32 @@ def decode(data: bytes | bytearray | memoryview, source: str | None = "frame") -
     return WireFrame(seq, capture, send, bodies)
 
 
+def stamp_send_time(data: bytearray, send_time: float) -> None:
+    """Set the send time of an encoded frame in place, just before it is published (so
+    that the time spent encoding does not count as time on the link)."""
+    _SEND_TIME.pack_into(data, SEND_TIME_OFFSET, send_time)
+
+
 def _check_bodies(records: np.ndarray, seq: int, source: str | None = "frame") -> None:
+    # Few numpy calls on the good path (the receiver decodes every frame); the exact reason
+    # is worked out only for a bad frame. NaN fails every comparison, so the range and
+    # norm checks also catch it.
     if not len(records):
         return
     p, q = records["positions"], records["orientations"]
-    if not (np.isfinite(p).all() and np.isfinite(q).all()):
-        raise FrameError("not_finite", "NaN or infinite position or quaternion",
-                         source=source, seq=seq)
-    if (np.abs(p) > MAX_COORDINATE).any():
-        raise FrameError("range", f"position beyond {MAX_COORDINATE:g} m", source=source, seq=seq)
     with np.errstate(over="ignore", invalid="ignore"):
-        norms = np.linalg.norm(q.astype(np.float64), axis=-1)
-    if not ((norms == 0) | (np.abs(norms - 1.0) < QUATERNION_NORM_TOLERANCE)).all():
+        squared = np.einsum("...i,...i->...", q, q, dtype=np.float64)
+        good = ((np.abs(p) <= MAX_COORDINATE).all()
+                and ((squared == 0) | (np.abs(squared - 1.0) < 2 * QUATERNION_NORM_TOLERANCE)).all())
+    if not good:
+        if not (np.isfinite(p).all() and np.isfinite(q).all()):
+            raise FrameError("not_finite", "NaN or infinite position or quaternion",
+                             source=source, seq=seq)
+        if (np.abs(p) > MAX_COORDINATE).any():
+            raise FrameError("range", f"position beyond {MAX_COORDINATE:g} m",
+                             source=source, seq=seq)
         raise FrameError("quaternion", "quaternion neither unit nor zero", source=source, seq=seq)
-    if (records["tracking"] > max(Tracking)).any():
+    if records["tracking"].max() > Tracking.TRACKED:
         raise FrameError("tracking", "unknown tracking state", source=source, seq=seq)
-    if len(np.unique(records["id"])) != len(records):
+    if len(records) > 1 and len(set(records["id"].tolist())) != len(records):
         raise FrameError("body_id", "the same body id twice", source=source, seq=seq)
