@@ -78,3 +78,10 @@ def test_teach_records_what_the_hands_do(tmp_path, capsys, monkeypatch):
     move = load_move("arm", tmp_path)
     assert move.positions[:, move.motors.index("r_shoulder_y")].min() < -49
     assert load_move(tmp_path / "previous" / "arm.json").motors == ("head_z",)
+
+
+def test_robot_benchmark_prints_figures(motions, capsys):
+    assert main(["robot-benchmark", "lift", "--simulator", "dummy", "--speed", "2",
+                 "--motions-dir", str(motions)]) == 0
+    out = capsys.readouterr().out
+    assert "lag_ms" in out and "aligned_error_p99_deg" in out
