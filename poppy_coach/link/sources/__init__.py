@@ -38,6 +38,8 @@ def open_source(specs: Sequence[str], *, loop: bool = False,
         from poppy_coach.link.sources.webcam import WebcamSource
         if model is None:
             raise InputError("webcam", "needs --model PATH (MediaPipe pose_landmarker .task)")
+        if arg and not arg.isdigit():
+            raise InputError(specs[0], "the camera index must be a number, e.g. webcam:1")
         return WebcamSource(model, int(arg or 0))
     for spec in specs:
         if not Path(spec).is_file():
