@@ -252,3 +252,25 @@ def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path)
     np.testing.assert_allclose(saved.orientations, recording.orientations, atol=1e-6)
     np.testing.assert_array_equal(saved.tracking, recording.tracking)
     assert saved.positions[:, Joint.Head].shape == (recording.n_frames, 3)
+
+
+def test_a_steady_delay_is_accepted_after_a_while(port):
+    """A host clock stepped back by 5 s: a few frames count as late, then the receiver
+    takes the new delay as the link's and delivers again."""
+    events = Events()
+    receiver = Receiver(loopback_link(port, listen=True), events.on_frame,
+                        settings=ReceiverSettings(ring_size=64, rebase_after=3))
+    with receiver:
+        raw = RawPublisher(port)
+        try:
+            body = [_body(3)]
+            raw.put(0, body)
+            for seq in (1, 2, 3, 4):
+                raw.put(seq, body, send_delay=5.0)
+            deadline = time.monotonic() + WAIT
+            while receiver.stats.received < 5 and time.monotonic() < deadline:
+                time.sleep(0.01)
+        finally:
+            raw.close()
+    assert [f.seq for f in events.frames] == [0, 3, 4]
+    assert receiver.stats.dropped == {"too_late": 2}

@@ -40,6 +40,7 @@ class ReceiverSettings:
     stall_after: float = 1.0  # s without a frame while the host is alive: a stall
     switch_body_after: float = 1.0  # s without the followed body before following another
     delay_window: float = 10.0  # s over which the quickest delay is remembered
+    rebase_after: int = 30  # frames late in a row: the delay itself changed (host clock step)
 
 
 @dataclass
@@ -123,6 +124,7 @@ class Receiver:
         self._new_stream = False  # set when a host (re)appears: its sequence starts afresh
         self._last_seq: int | None = None
         self._delay_floor = _DelayFloor(settings.delay_window)
+        self._late_in_a_row = 0
         self._body_id: int | None = None
         self._body_seen = 0.0
         self._last_activity = time.monotonic()
@@ -225,7 +227,14 @@ class Receiver:
             log.info("receiver: frames flow again")
         delay = now - frame.send_time
         if delay - self._delay_floor.update(delay, self._last_activity) > self.settings.max_delay:
-            return self._drop("too_late")
+            self._late_in_a_row += 1
+            if self._late_in_a_row < self.settings.rebase_after:
+                return self._drop("too_late")
+            # A steady delay is the link's (or a clock stepped): coach on it, don't drop all.
+            log.warning("receiver: frames steadily %.2f s later than before; re-based", delay)
+            self._delay_floor.reset()
+            self._delay_floor.update(delay, self._last_activity)
+        self._late_in_a_row = 0
         body = self._follow(frame)
         if body is None:
             return self._drop("no_body")
