@@ -59,3 +59,12 @@ def test_start_is_ten_frames_before_the_first_crossing(poses):
     assert first_up >= 40
     assert S.start_frame(values, threshold) == first_up - S.START_MARGIN
     assert S.start_frame(np.zeros(20), 1.0) == 0
+
+
+def test_segments_shorter_than_the_window_are_merged():
+    values = np.array([0] * 20 + [1] * 3 + [0] * 20 + [1] * 15 + [0] * 2 + [1] * 10 + [0] * 20,
+                      dtype=float)
+    segs = S.segments(values, 0.5, S.TRANSITIONS_AND_HOLDS, min_length=5)
+    assert [(s.start, s.end, s.kind) for s in segs] == [(0, 43, "hold"), (43, 70, "transition"),
+                                                        (70, 90, "hold")]
+    assert len(S.segments(values, 0.5, S.TRANSITIONS_AND_HOLDS)) == 7

@@ -280,7 +280,11 @@ class ExerciseModel:
                                   np.array([s.scores for s in loo]), train)
         ideal_values = segmentation.motion_values(core.ideal_means, pose_manifold(),
                                                   _window(window_seconds, correct[0]))
-        segments = {s: segmentation.segments(ideal_values, threshold, s)
+        # The ideal movement is smoother than any recording (no sensor jitter), so its key
+        # frames come from its own Otsu threshold.
+        ideal_threshold = segmentation.otsu_threshold(ideal_values)
+        window = _window(window_seconds, correct[0])
+        segments = {s: segmentation.segments(ideal_values, ideal_threshold, s, window)
                     for s in segmentation.STRATEGIES}
         model = cls(exercise, core.gmm, core.ideal_times, core.ideal_means,
                     core.ideal_covariances, calibration, None, threshold, window_seconds,
@@ -294,7 +298,7 @@ class ExerciseModel:
             model.classifier = ErrorClassifier().fit(
                 np.array(error_features + loo_features),
                 error_labels + [CORRECT] * len(loo_features))
-        log.info("%s: %d components, held-out demo scores %s", exercise,
+        log.debug("%s: %d components, held-out demo scores %s", exercise,
                  core.gmm.n_components_, np.round(calibration.loo_scores[:, 0], 1))
         return model, FitReport(loo, loo_cores, loo_features, error_features, error_labels)
 
@@ -364,6 +368,8 @@ class ExerciseModel:
     def load(cls, path: str | Path, exercise: str | None = None) -> "ExerciseModel":
         """Read and check a model file; ``exercise``, when given, must match its exercise."""
         source = str(path)
+        if Path(path).is_file() and not zipfile.is_zipfile(path):
+            raise ModelError(source, "not a model file (not an .npz archive)")
         try:
             with np.load(path, allow_pickle=False) as z:
                 arrays = {k: z[k] for k in z.files}

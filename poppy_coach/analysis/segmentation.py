@@ -107,16 +107,33 @@ def start_frame(values: np.ndarray, threshold: float, margin: int = START_MARGIN
     return max(0, int(up[0]) - margin) if len(up) else 0
 
 
-def segments(values: np.ndarray, threshold: float, strategy: str) -> list[Segment]:
-    """Segments of a sequence from its motion values, by one of ``STRATEGIES``."""
+def _runs(above: np.ndarray) -> list[tuple[int, int]]:
+    bounds = np.concatenate([[0], np.flatnonzero(above[1:] != above[:-1]) + 1, [len(above)]])
+    return list(zip(bounds[:-1].tolist(), bounds[1:].tolist()))
+
+
+def _merge_short_runs(above: np.ndarray, min_length: int) -> np.ndarray:
+    """Flip the shortest run shorter than ``min_length`` into its neighbours, until none is
+    left (a run shorter than the motion window is below the motion value's resolution)."""
+    above = above.copy()
+    while True:
+        runs = _runs(above)
+        if len(runs) < 2:
+            return above
+        a, b = min(runs, key=lambda r: r[1] - r[0])
+        if b - a >= min_length:
+            return above
+        above[a:b] = ~above[a]
+
+
+def segments(values: np.ndarray, threshold: float, strategy: str,
+             min_length: int = 1) -> list[Segment]:
+    """Segments of a sequence from its motion values, by one of ``STRATEGIES``; segments
+    shorter than ``min_length`` frames are merged into their neighbours."""
     if strategy not in STRATEGIES:
         raise ValueError(f"unknown segmentation strategy {strategy!r}")
-    values = np.asarray(values)
-    above = values > threshold
-    keys = np.flatnonzero(above[1:] != above[:-1]) + 1
-    bounds = np.concatenate([[0], keys, [len(values)]]).astype(int)
-    out = [Segment(int(a), int(b), "transition" if above[a] else "hold")
-           for a, b in zip(bounds[:-1], bounds[1:])]
+    above = _merge_short_runs(np.asarray(values) > threshold, min_length)
+    out = [Segment(a, b, "transition" if above[a] else "hold") for a, b in _runs(above)]
     if strategy == TRANSITIONS:
         out = [s for s in out if s.kind == "transition"]
     return out

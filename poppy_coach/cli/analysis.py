@@ -1,9 +1,263 @@
-"""Commands of the analysis area."""
+"""Commands of the analysis area: learn, assess, evaluate, benchmark."""
 
 from __future__ import annotations
 
 import argparse
+import csv
+import json
+import time
+from collections import defaultdict
+from pathlib import Path
+
+from poppy_coach.errors import InputError
+from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
+
+DEFAULT_INDEX = SHARED_DATA_DIR / "keraal" / "index.csv"
+_INDEX_COLUMNS = ("file", "exercise", "label", "error", "body_part")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add this area's commands to the parser."""
+    p = commands.add_parser("learn", help="learn exercise models from expert recordings",
+                            description="Learn one model per exercise, from an index CSV "
+                                        "(file, exercise, label, error, body_part) or from "
+                                        "lists of files.")
+    p.add_argument("--index", type=Path, help=f"index CSV (e.g. {DEFAULT_INDEX})")
+    p.add_argument("--exercise", action="append",
+                   help="exercise code; with --index, only these (repeatable)")
+    p.add_argument("--correct", nargs="+", type=Path, default=[], metavar="FILE",
+                   help="correct (expert) recordings of --exercise")
+    p.add_argument("--error", nargs=3, action="append", default=[],
+                   metavar=("FILE", "ERROR", "BODY_PART"),
+                   help="an erroneous recording, e.g. --error f.txt E1 left_arm (repeatable)")
+    p.add_argument("--components", type=int, default=None,
+                   help="GMM components (default: the model's default)")
+    p.add_argument("--models-dir", type=Path, default=MODELS_DIR,
+                   help="where <EXERCISE>.npz is written (default: %(default)s)")
+    p.add_argument("--out", type=Path, help="output file (one exercise only)")
+    p.set_defaults(run=_learn)
+
+    p = commands.add_parser("assess", help="assess recordings against an exercise model")
+    p.add_argument("model", type=Path, help="model file (models/<EXERCISE>.npz)")
+    p.add_argument("files", nargs="+", type=Path, metavar="FILE", help="recordings")
+    p.add_argument("--json", action="store_true", help="one JSON object per line")
+    p.add_argument("--language", choices=("en", "fr"), default="en", help="advice language")
+    p.set_defaults(run=_assess)
+
+    p = commands.add_parser("evaluate", help="Table I of the paper on an indexed data set")
+    p.add_argument("--index", type=Path, default=DEFAULT_INDEX, help="index CSV")
+    p.add_argument("--exercise", action="append", help="only these exercises (repeatable)")
+    p.add_argument("--out", type=Path, default=Path("table1.md"),
+                   help="Markdown table; a .csv is written beside it (default: %(default)s)")
+    p.set_defaults(run=_evaluate)
+
+    p = commands.add_parser("benchmark", help="time learn and assess on indexed recordings")
+    p.add_argument("--index", type=Path, default=DEFAULT_INDEX, help="index CSV")
+    p.add_argument("--exercise", default="CTK", help="exercise to learn (default: %(default)s)")
+    p.add_argument("--repeat", type=int, default=5, help="assess passes over the recordings")
+    p.set_defaults(run=_benchmark)
+
+
+# -- inputs -------------------------------------------------------------------------------
+
+
+def read_index(path: Path) -> list[dict]:
+    """Rows of an index CSV, each with its file resolved against the CSV's folder."""
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in _INDEX_COLUMNS if c not in (reader.fieldnames or [])]
+            if missing:
+                raise InputError(path, f"missing column(s) {', '.join(missing)}", where="row 1")
+            rows = []
+            for number, row in enumerate(reader, start=2):
+                if row["label"] not in ("correct", "error"):
+                    raise InputError(path, f"label {row['label']!r} is not correct or error",
+                                     where=f"row {number}")
+                if row["label"] == "error" and not (row["error"] and row["body_part"]):
+                    raise InputError(path, "an error row needs error and body_part",
+                                     where=f"row {number}")
+                rows.append(dict(row, file=path.parent / row["file"]))
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "not a UTF-8 text file") from None
+    return rows
+
+
+def _training_sets(args: argparse.Namespace) -> dict[str, dict]:
+    """{exercise: {"correct": [paths], "errors": [(path, error, part)]}} from the arguments."""
+    sets: dict[str, dict] = defaultdict(lambda: {"correct": [], "errors": []})
+    if args.index:
+        for row in read_index(args.index):
+            if args.exercise and row["exercise"] not in args.exercise:
+                continue
+            if row["label"] == "correct":
+                sets[row["exercise"]]["correct"].append(row["file"])
+            else:
+                sets[row["exercise"]]["errors"].append((row["file"], row["error"],
+                                                        row["body_part"]))
+    if args.correct or args.error:
+        if not args.exercise or len(args.exercise) != 1:
+            raise InputError(None, "--correct/--error need exactly one --exercise")
+        sets[args.exercise[0]]["correct"] += args.correct
+        sets[args.exercise[0]]["errors"] += [(Path(f), e, p) for f, e, p in args.error]
+    if not sets:
+        raise InputError(None, "nothing to learn: give --index or --exercise with --correct")
+    return dict(sets)
+
+
+# -- commands ------------------------------------------------------------------------------
+
+
+def _learn(args: argparse.Namespace) -> int:
+    from poppy_coach.analysis.model import DEFAULT_COMPONENTS, LEVELS, ExerciseModel
+    from poppy_coach.recordings import read_recording
+
+    sets = _training_sets(args)
+    if args.out and len(sets) > 1:
+        raise InputError(None, "--out needs a single exercise (use --models-dir)")
+    for exercise, files in sorted(sets.items()):
+        correct = [read_recording(p) for p in files["correct"]]
+        errors = [(read_recording(p), e, part) for p, e, part in files["errors"]]
+        if len(correct) < 2:
+            raise InputError(None, f"{exercise}: at least two correct recordings are needed "
+                                   f"(got {len(correct)})")
+        started = time.perf_counter()
+        model = ExerciseModel.fit(exercise, correct, errors,
+                                  n_components=args.components or DEFAULT_COMPONENTS)
+        seconds = time.perf_counter() - started
+        out = args.out or args.models_dir / f"{exercise}.npz"
+        model.save(out)
+        cal = model.calibration
+        print(f"{exercise}: {len(correct)} correct, {len(errors)} erroneous recordings, "
+              f"learned in {seconds:.1f} s -> {out}")
+        print(f"  GMM: {model.gmm.n_components_} components over (t, pose), "
+              f"ideal movement of {len(model.ideal_times)} steps; segments: "
+              + ", ".join(f"{s} {len(v)}" for s, v in model.segments.items()))
+        print("  calibration: mean log-likelihood per frame, in-sample -> held out "
+              "(leave-one-out), per demo:")
+        for path, train, loo in zip(files["correct"], cal.train_scores, cal.loo_scores):
+            print(f"    {Path(path).name}: " + "; ".join(
+                f"{lv} {t:.1f} -> {h:.1f}" for lv, t, h in zip(LEVELS, train, loo)))
+        print(f"  calibration frames: {len(cal.loo_frames)} held-out expert frames; "
+              f"100 % from their median, 10 % at their 5th percentile")
+        if model.classifier is not None:
+            clf = model.classifier
+            print(f"  classifier: {', '.join(clf.classes_)}; leave-one-out accuracy "
+                  f"{clf.loo_accuracy_:.0%}; confidence temperature {clf.temperature_:.2f}")
+        else:
+            print("  classifier: none (no erroneous recordings given)")
+    return 0
+
+
+def _assess(args: argparse.Namespace) -> int:
+    from poppy_coach.analysis.advice import default_advice
+    from poppy_coach.analysis.assessment import assess
+    from poppy_coach.analysis.model import ExerciseModel
+    from poppy_coach.recordings import read_recording
+
+    model = ExerciseModel.load(args.model)
+    advice = default_advice()
+    for path in args.files:
+        result = assess(model, read_recording(path), args.language, advice).to_json()
+        result["file"] = str(path)
+        if args.json:
+            print(json.dumps(result, ensure_ascii=False), flush=True)
+        else:
+            print(_report(result), flush=True)
+    return 0
+
+
+def _report(r: dict) -> str:
+    parts = ", ".join(f"{p.replace('_', ' ')} {v:.0f} %" for p, v in r["body_parts"].items())
+    lines = [f"{r['file']} ({r['exercise']}): {r['global']:.0f} %  [{parts}]",
+             f"  exercise starts at frame {r['start']} of {r['frames']}"]
+    for strategy in ("transitions", "transitions_and_holds"):
+        segs = [s for s in r["segments"] if s["strategy"] == strategy]
+        lines.append(f"  {strategy.replace('_', ' ')}: " + "  ".join(
+            f"[{s['start']}-{s['end']}) {s['kind']} {s['score']:.0f} %" for s in segs))
+    e = r["error"]
+    if e is None:
+        lines.append("  no error recognised")
+    elif e["body_part"] is None:
+        lines.append(f"  error: not recognised with confidence (best {e['confidence']:.2f})")
+    else:
+        part = "both arms" if e["body_part"] == "both_arms" else \
+            f"the {e['body_part'].replace('_', ' ')}"
+        lines.append(f"  error: {e['label']} on {part} "
+                     f"(confidence {e['confidence']:.2f}): {e['advice'] or '(no advice)'}")
+    return "\n".join(lines)
+
+
+def _indexed_recordings(index: Path, exercises: list[str] | None) -> dict[str, list]:
+    from poppy_coach.recordings import read_recording
+
+    out: dict[str, list] = defaultdict(list)
+    for row in read_index(index):
+        if exercises and row["exercise"] not in exercises:
+            continue
+        out[row["exercise"]].append((row, read_recording(row["file"])))
+    if not out:
+        raise InputError(index, "no recordings of the chosen exercises")
+    return dict(out)
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from poppy_coach.analysis.evaluation import evaluate_exercise, to_csv, to_markdown
+    from poppy_coach.fileio import atomic_write_text
+
+    results = []
+    for exercise, items in sorted(_indexed_recordings(args.index, args.exercise).items()):
+        correct = [(Path(r["file"]).name, rec) for r, rec in items if r["label"] == "correct"]
+        errors = [(Path(r["file"]).name, rec, r["error"], r["body_part"])
+                  for r, rec in items if r["label"] == "error"]
+        if len(correct) < 3:
+            raise InputError(args.index, f"{exercise}: leave-one-out evaluation needs at "
+                                         f"least three correct recordings")
+        results.append(evaluate_exercise(exercise, correct, errors))
+    table = to_markdown(results)
+    atomic_write_text(args.out, table + "\n")
+    atomic_write_text(args.out.with_suffix(".csv"), to_csv(results))
+    print(table)
+    print(f"written: {args.out}, {args.out.with_suffix('.csv')}")
+    return 0
+
+
+def _benchmark(args: argparse.Namespace) -> int:
+    import resource
+    import tracemalloc
+
+    import numpy as np
+
+    from poppy_coach.analysis.assessment import assess
+    from poppy_coach.analysis.model import ExerciseModel
+
+    items = _indexed_recordings(args.index, [args.exercise])[args.exercise]
+    correct = [rec for r, rec in items if r["label"] == "correct"]
+    errors = [(rec, r["error"], r["body_part"]) for r, rec in items if r["label"] == "error"]
+    started = time.perf_counter()
+    model = ExerciseModel.fit(args.exercise, correct, errors)
+    learn_seconds = time.perf_counter() - started
+    recordings = [rec for _, rec in items]
+    assess(model, recordings[0])  # warm-up (imports, caches)
+    times = []
+    for _ in range(max(1, args.repeat)):
+        for rec in recordings:
+            started = time.perf_counter()
+            assess(model, rec)
+            times.append(time.perf_counter() - started)
+    tracemalloc.start()
+    assess(model, recordings[0])
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    ms = np.array(times) * 1000
+    frames = np.mean([r.n_frames for r in recordings])
+    print(f"learn {args.exercise}: {learn_seconds:.2f} s ({len(correct)} correct, "
+          f"{len(errors)} erroneous recordings; {model.gmm.n_components_} components)")
+    print(f"assess: {len(ms)} runs over {len(recordings)} recordings of {frames:.0f} frames "
+          f"on average: median {np.median(ms):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, "
+          f"max {ms.max():.1f} ms")
+    print(f"memory: peak allocations during one assess {peak / 2**20:.1f} MiB; "
+          f"process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+    return 0
