@@ -32,6 +32,7 @@ class BenchmarkReport:
     encode_us: float
     decode_us: float
     rss_max_mb: float
+    rss_before_mb: float
 
     def lines(self) -> list[str]:
         ms = self.latencies * 1000
@@ -43,7 +44,8 @@ class BenchmarkReport:
             f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms",
             f"frame: {self.frame_bytes} bytes, encode {self.encode_us:.1f} us, "
             f"decode {self.decode_us:.1f} us (median)",
-            f"receiver process: max RSS {self.rss_max_mb:.1f} MB",
+            f"receiver process: max RSS {self.rss_max_mb:.1f} MB "
+            f"({self.rss_before_mb:.1f} MB before the zenoh session opened)",
         ]
 
 
@@ -60,12 +62,25 @@ def _codec_cost(body: Body, repeats: int = 2000) -> tuple[int, float, float]:
     return len(data), float(np.median(enc) * 1e6), float(np.median(dec) * 1e6)
 
 
+def _rss_mb() -> float:
+    """Resident memory of this process now (Linux), else its peak so far."""
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
 def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
                   seconds: float = 20.0) -> BenchmarkReport:
     path = Path(recording) if recording else DEFAULT_RECORDING
     if not path.is_file():
         raise InputError(path, "recording not found (give one with --recording)")
     rec = read_any(path)
+    rss_before = _rss_mb()
     port = free_tcp_port()
     link = loopback_link(port, listen=True, site="benchmark")
     latencies: list[float] = []
@@ -94,4 +109,4 @@ def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
     size, enc, dec = _codec_cost(Body(1, rec.positions[0], rec.orientations[0],
                                       rec.tracking[0]))
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
-    return BenchmarkReport(rate, np.array(latencies), stats, size, enc, dec, rss)
+    return BenchmarkReport(rate, np.array(latencies), stats, size, enc, dec, rss, rss_before)
