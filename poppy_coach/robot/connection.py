@@ -39,7 +39,6 @@ def torso_config(wrists: bool = False, port: str = "auto",
         import poppy_torso
         config_path = Path(poppy_torso.__file__).parent / "configuration" / "poppy_torso.json"
     config = json.loads(Path(config_path).read_text(encoding="utf-8"))
-    config = copy.deepcopy(config)
     if wrists:
         config["motorgroups"]["l_wrist"] = ["l_wrist_y", "l_wrist_x"]
         config["motorgroups"]["r_wrist"] = ["r_wrist_y", "r_wrist_x"]

@@ -51,6 +51,7 @@ class PlayHandle:
         self._t0 = 0.0
         self._paused_at: float | None = None
         self._paused_total = 0.0
+        self._next = 0.0
         self._thread = threading.Thread(target=self._run, name=f"motion-{name}", daemon=True)
 
     # -- caller side ------------------------------------------------------------------------
@@ -106,8 +107,13 @@ class PlayHandle:
             return self._t0 + self._paused_total + clock_time
 
     def tick(self) -> None:
-        """Wait for the next period; block while paused; raise MotionStopped on stop()."""
-        if self._stop.wait(1.0 / self.rate):
+        """Wait for the next period; block while paused; raise MotionStopped on stop().
+
+        Periods are counted from deadlines, not from the end of the work, so the rate holds.
+        """
+        now = time.monotonic()
+        self._next = max(self._next + 1.0 / self.rate, now) if self._next else now + 1.0 / self.rate
+        if self._stop.wait(self._next - now):
             raise MotionStopped
         while not self._running.is_set():
             self._running.wait(0.1)

@@ -120,7 +120,8 @@ class Move:
             positions[key] = {m: [round(float(p), 4), round(float(s), 3)]
                               for m, p, s in zip(self.motors, row, srow)}
         return {"framerate": float(self.framerate), "positions": positions,
-                "poppy_coach": {"version": FORMAT_VERSION, **self.meta}}
+                "poppy_coach": {"version": FORMAT_VERSION,  # the file name is the name
+                                **{k: v for k, v in self.meta.items() if k != "name"}}}
 
     @classmethod
     def from_pypot(cls, doc: Any, source: str | Path | None = None) -> "Move":
@@ -134,7 +135,11 @@ class Move:
         meta = doc.get("poppy_coach", {})
         if not isinstance(meta, dict):
             raise MotionError(source, "must be an object", where="key 'poppy_coach'")
-        if meta.get("version", FORMAT_VERSION) > FORMAT_VERSION:
+        version = meta.get("version", FORMAT_VERSION)
+        if not isinstance(version, int) or isinstance(version, bool):
+            raise MotionError(source, f"version must be an integer, not {version!r}",
+                              where="key 'poppy_coach.version'")
+        if version > FORMAT_VERSION:
             raise MotionError(source, f"move format version {meta['version']} is newer than "
                                       f"this program's ({FORMAT_VERSION})")
         samples: list[tuple[float, dict[str, Any]]] = []
@@ -198,7 +203,9 @@ def load_move(name_or_path: str | Path, directory: str | Path = MOTIONS_DIR) -> 
         raise MotionError(path, "no such move") from None
     except (UnicodeDecodeError, json.JSONDecodeError) as e:
         raise MotionError(path, f"invalid JSON: {e}") from None
-    return Move.from_pypot(doc, path)
+    move = Move.from_pypot(doc, path)
+    move.meta.setdefault("name", path.stem)
+    return move
 
 
 def save_move(move: Move, name: str, directory: str | Path = MOTIONS_DIR) -> Path:

@@ -36,6 +36,10 @@ class Robot:
         Poppy's own initial posture: upright, arms along the body).
     :param approach_speed: degrees/s at most when going to a posture (first frame, rest).
     :param rate: goal updates per second of every motion.
+    :param port: the serial port it was opened on (None for a simulator), for messages.
+
+    After an emergency or safety stop the motors are compliant; the next motion makes its
+    own motors stiff again (a safety stop first refuses motions until it is cleared).
     """
 
     def __init__(self, pypot_robot: Any, *, simulated: bool,
