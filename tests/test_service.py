@@ -73,3 +73,283 @@ def test_a_missing_socket_is_logged_not_raised(tmp_path, caplog):
     assert notifier.send("READY=1") is False
     assert "could not notify systemd" in caplog.text
     notifier.close()
+
+
+# -- the real service in a subprocess -------------------------------------------------------
+
+import json  # noqa: E402
+import re  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import threading  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+zenoh = pytest.importorskip("zenoh")
+
+from poppy_coach.button import control_key  # noqa: E402
+from poppy_coach.link.host import Host  # noqa: E402
+from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link, open_session  # noqa: E402
+from poppy_coach.records import SessionRecords, read_session  # noqa: E402
+from poppy_coach.results_publisher import results_prefix  # noqa: E402
+from poppy_coach.session.demo import demo_recordings  # noqa: E402
+from poppy_coach.session.models import model_path  # noqa: E402
+from poppy_coach.session.patient import SimulatedPatient  # noqa: E402
+
+SITE, ROBOT = "test", "poppy"
+SPEED = 6.0
+needs_model = pytest.mark.skipif(not model_path("CTK").exists(),
+                                 reason=f"no exercise model {model_path('CTK')} (poppy-coach learn)")
+
+
+class ServiceProcess:
+    """``poppy-coach serve`` in a subprocess with a notify socket of the test's own; its log
+    lines are read as they come (the coach logs one line per state change)."""
+
+    def __init__(self, tmp_path: Path, repetitions: int = 2):
+        self.port = free_tcp_port()
+        self.data_dir = tmp_path / "data"
+        config = tmp_path / "config.toml"
+        config.write_text(f"""
+[robot]
+simulator = "dummy"
+speed = {min(SPEED, 4.0)}
+[link]
+listen = ["tcp/127.0.0.1:{self.port}"]
+site = "{SITE}"
+robot = "{ROBOT}"
+host_lease = 1.0
+[session]
+language = "en"
+patient = "T-1"
+patient_absent_timeout = 30.0
+[[session.programme]]
+exercise = "CTK"
+repetitions = {repetitions}
+[voice]
+engine = "none"
+[records]
+data_dir = "{self.data_dir}"
+""")
+        self.notify = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+        self.notify.bind(str(tmp_path / "notify.sock"))
+        self.notify.settimeout(0.2)
+        self.messages: list[str] = []
+        env = {**os.environ, "NOTIFY_SOCKET": str(tmp_path / "notify.sock"),
+               "WATCHDOG_USEC": "1000000", "GPIOZERO_PIN_FACTORY": "mock"}
+        env.pop("WATCHDOG_PID", None)
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "poppy_coach.cli", "serve", "--config", str(config)],
+            env=env, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE, text=True)
+        self.lines: list[str] = []
+        self._new_line = threading.Condition()
+        self._reader = threading.Thread(target=self._read, daemon=True)
+        self._reader.start()
+        self._closed = threading.Event()
+        self._listener = threading.Thread(target=self._listen, daemon=True)
+        self._listener.start()
+
+    def _read(self) -> None:
+        for line in self.process.stderr:
+            with self._new_line:
+                self.lines.append(line.rstrip("\n"))
+                self._new_line.notify_all()
+
+    def wait_log(self, pattern: str, timeout: float, start: int = 0) -> int:
+        """Index of the first log line from ``start`` on matching ``pattern``."""
+        regex = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        with self._new_line:
+            while True:
+                for i in range(start, len(self.lines)):
+                    if regex.search(self.lines[i]):
+                        return i
+                left = deadline - time.monotonic()
+                if left <= 0 or self.process.poll() is not None and not self._reader.is_alive():
+                    raise AssertionError(f"no log line {pattern!r} within {timeout} s "
+                                         f"(exit code {self.process.poll()}):\n"
+                                         + "\n".join(self.lines[-40:]))
+                self._new_line.wait(min(left, 0.2))
+
+    def _listen(self) -> None:
+        while not self._closed.is_set():
+            try:
+                self.messages.append(self.notify.recv(4096).decode())
+            except socket.timeout:
+                pass
+            except OSError:
+                return
+
+    def receive(self, until: str, timeout: float) -> None:
+        deadline = time.monotonic() + timeout
+        while not self.got(until):
+            if time.monotonic() > deadline or self.process.poll() is not None:
+                raise AssertionError(f"no {until} from the service; got {self.messages}; "
+                                     + "\n".join(self.lines[-30:]))
+            time.sleep(0.05)
+
+    def got(self, line: str) -> bool:
+        """A notification holding ``line`` (READY=1 comes with a STATUS=... line)."""
+        return any(line in m.split("\n") for m in list(self.messages))
+
+    def terminate(self) -> tuple[int, float]:
+        """SIGTERM; the exit code and how long the process took to exit."""
+        t0 = time.monotonic()
+        self.process.send_signal(signal.SIGTERM)
+        code = self.process.wait(10)
+        elapsed = time.monotonic() - t0
+        self._reader.join(5)
+        time.sleep(0.3)  # the last notifications reach the listener
+        return code, elapsed
+
+    def close(self) -> None:
+        if self.process.poll() is None:
+            self.process.kill()
+            self.process.wait(5)
+        self._closed.set()
+        self._listener.join(2)
+        self.notify.close()
+
+    def records(self):
+        (path,) = SessionRecords(self.data_dir).paths("T-1")
+        return read_session(path)
+
+
+class KinectHost:
+    """A Kinect host on the service's loopback port whose patient performs on cue."""
+
+    def __init__(self, port: int, watching: threading.Event):
+        self.session = open_session(loopback_link(port, listen=False, site=SITE, robot=ROBOT),
+                                    lease=1.0)
+        self.patient = SimulatedPatient(demo_recordings("CTK")[:2], turn=watching.is_set,
+                                        speed=SPEED)
+        self.host = Host(self.session, self.patient, site=SITE, robot=ROBOT, speed=None)
+        self.thread = threading.Thread(target=self.host.run, daemon=True)
+        self.thread.start()
+
+    def leave(self) -> None:
+        if self.thread.is_alive():
+            self.host.stop()
+            self.thread.join(5)
+            self.session.close()
+
+
+def follow_watching(service: ServiceProcess, watching: threading.Event) -> threading.Thread:
+    """Set ``watching`` while the service's coach watches the patient (from its log)."""
+    def run():
+        i = 0
+        while service.process.poll() is None:
+            try:
+                i = service.wait_log(r"coach: state state=", 1.0, i) + 1
+            except AssertionError:
+                continue
+            if "state=watching" in service.lines[i - 1]:
+                watching.set()
+            else:
+                watching.clear()
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    return thread
+
+
+@pytest.fixture
+def service(tmp_path):
+    process = ServiceProcess(tmp_path)
+    yield process
+    process.close()
+
+
+class Tablet:
+    """A remote control: a zenoh session that sends commands and collects the results."""
+
+    def __init__(self, port: int):
+        self.session = open_session(loopback_link(port, listen=False, site=SITE, robot=ROBOT))
+        self.results: list[dict] = []
+        self.subscriber = self.session.declare_subscriber(
+            f"{results_prefix(SITE, ROBOT)}/**",
+            lambda sample: self.results.append(json.loads(sample.payload.to_bytes())))
+
+    def command(self, command: str) -> None:
+        self.session.put(control_key(SITE, ROBOT), command)
+
+    def close(self) -> None:
+        self.subscriber.undeclare()
+        self.session.close()
+
+
+@pytest.fixture
+def controller(service):
+    """The tablet, once the service is ready (it listens on the port from then on)."""
+    service.receive("READY=1", timeout=90)
+    tablet = Tablet(service.port)
+    yield tablet
+    tablet.close()
+
+
+@needs_model
+def test_whole_session_started_remotely(service, controller):
+    watching = threading.Event()
+    follow_watching(service, watching)
+    host = KinectHost(service.port, watching)
+    try:
+        time.sleep(1.0)  # the tablet's and the host's sessions reach the service
+        controller.command("start")
+        service.wait_log(r"state=introducing", 10)
+        service.wait_log(r"state=demonstrating", 30)
+        service.wait_log(r"state=watching", 60)
+        end = service.wait_log(r"state=idle reason=completed", 120)
+    finally:
+        host.leave()
+    code, elapsed = service.terminate()
+    assert code == 0 and elapsed < 5.0
+    assert service.got("STOPPING=1")
+    assert service.messages.count("WATCHDOG=1") >= 3
+    session = service.records()
+    assert session.complete and not session.torn
+    reps = session.repetitions
+    assert [r["repetition"] for r in reps] == [1, 2]
+    assert all(0 <= r["global_score"] <= 100 for r in reps)
+    assert all(set(r["body_parts"]) == {"left_arm", "right_arm", "spine"} for r in reps)
+    # the second recording has the left arm too low: the coach advises or replays
+    assert reps[0]["feedback"] in ("praise", "encourage") and reps[1]["feedback"] != "praise"
+    assert session.of_type("session_end")[0]["reason"] == "completed"
+    kinds = [m["kind"] for m in controller.results]
+    assert kinds == ["repetition", "repetition", "session"]
+    assert [m["result"]["global_score"] for m in controller.results[:2]] == \
+        [r["global_score"] for r in reps]
+    assert end > 0
+
+
+@needs_model
+def test_host_lost_mid_session_then_sigterm_mid_repetition(service, controller):
+    watching = threading.Event()
+    follow_watching(service, watching)
+    host = KinectHost(service.port, watching)
+    try:
+        time.sleep(1.0)
+        controller.command("start")
+        first = service.wait_log(r"state=watching", 60)
+        host.leave()  # the Kinect PC goes away while the patient's turn has begun
+        service.wait_log(r"state=paused reason=host_lost", 10, first)
+        time.sleep(1.0)
+        host = KinectHost(service.port, watching)  # it comes back
+        back = service.wait_log(r"state=watching", 20, first + 1)
+        # the first repetition is recorded, then SIGTERM while the second one is performed
+        deadline = time.monotonic() + 60
+        while len(SessionRecords(service.data_dir).paths("T-1")) == 0 or \
+                not service.records().repetitions:
+            assert time.monotonic() < deadline, "\n".join(service.lines[-30:])
+            time.sleep(0.2)
+        time.sleep(2.0 / SPEED * 2)  # into the next repetition
+        code, elapsed = service.terminate()
+    finally:
+        host.leave()
+    assert code == 0 and elapsed < 5.0, "\n".join(service.lines[-30:])
+    assert back > first
+    session = service.records()
+    assert not session.torn and session.complete
+    assert len(session.repetitions) == 1
+    assert session.of_type("session_end")[0]["reason"] == "shutdown"
+    assert service.got("STOPPING=1")

@@ -474,6 +474,8 @@ class Coach:
                                        or p.advised_this_repetition) else None,
         }
         self._record("repetition", **record)
+        self._emit("repetition", exercise=p.plan.exercise, n=done, score=f"{score:.0f}",
+                   feedback=feedback.value, error=f"{key[0]}/{key[1]}" if key else "none")
         if self.publisher is not None:
             self._publish("repetition", record)
         if feedback is Feedback.ADVICE and not p.advised_this_repetition:

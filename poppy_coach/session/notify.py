@@ -47,7 +47,9 @@ class SystemdNotifier:
         try:
             if self._socket is None:
                 self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
-            self._socket.sendto(message.encode("utf-8"), self.address)
+            # Never blocks: a full socket buffer must not stall the main loop (the watchdog
+            # then fires, which is what it is for).
+            self._socket.sendto(message.encode("utf-8"), socket.MSG_DONTWAIT, self.address)
             return True
         except OSError as e:
             log.warning("could not notify systemd (%s): %s", message.split("\n")[0], e)
