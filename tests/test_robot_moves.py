@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import io
 import json
+import time
 
 import numpy as np
 import pytest
@@ -135,3 +136,17 @@ def test_parts():
     assert motors_of(["both_arms", "head"], torso) == ["l_shoulder_y", "r_shoulder_y", "head_z"]
     with pytest.raises(ValueError):
         motors_of(["tail"])
+
+
+def test_pypots_own_player_plays_a_saved_move(tmp_path):
+    from pypot.primitive.move import Move as PypotMove, MovePlayer as PypotPlayer
+
+    from poppy_coach.robot import open_robot
+    times = np.linspace(0, 0.4, 21)
+    save_move(Move(times, ("head_z",), np.linspace(0, 12, 21)[:, None], 50.0), "h", tmp_path)
+    with open_robot("dummy", monitor=False) as robot, open(tmp_path / "h.json") as f:
+        player = PypotPlayer(robot.pypot, PypotMove.load(f))
+        player.start()
+        player.wait_to_stop()
+        time.sleep(0.1)
+        assert robot.positions(["head_z"])["head_z"] == pytest.approx(12, abs=1.0)
