@@ -6,6 +6,7 @@ import logging
 import subprocess
 import sys
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -118,9 +119,14 @@ def test_motor_errors_reported_by_pypot_stop_the_robot_once(watched):
     assert len(stops) == 1 and "overload" in stops[0]
 
 
-def test_a_dead_sync_loop_is_a_lost_bus(watched):
+@pytest.mark.parametrize("where", ["controller", "sub-controller"])
+def test_a_dead_sync_loop_is_a_lost_bus(watched, where):
     robot, warnings, stops = watched
-    robot.pypot._controllers[0]._crashed = True
+    controller = robot.pypot._controllers[0]
+    if where == "controller":
+        controller._crashed = True
+    else:  # a real bus: one of MetaDxlController's register loops died
+        controller.controllers = [SimpleNamespace(_crashed=False), SimpleNamespace(_crashed=True)]
     assert wait_for(lambda: stops)
     assert "bus is lost" in stops[0]
 

@@ -113,7 +113,10 @@ class SafetyMonitor:
             self.robot.clear_safety_stop()
 
     def _check_bus(self) -> None:
-        controllers = getattr(self.robot.pypot, "_controllers", [])
+        # a real bus is a MetaDxlController running one thread per register group
+        # (positions at 50 Hz, temperatures at 1 Hz...): any of them may die
+        controllers = list(getattr(self.robot.pypot, "_controllers", []))
+        controllers += [sub for c in controllers for sub in getattr(c, "controllers", [])]
         dead = [c for c in controllers if getattr(c, "_crashed", False)]
         if dead and not self._bus_lost:
             self._bus_lost = True
