@@ -186,3 +186,14 @@ def test_a_new_monitor_replaces_the_one_started_with_the_robot(watched):
     SafetyMonitor(robot, on_stop=mine.append, period=0.02).start()
     robot.fault("test fault")
     assert mine == ["test fault"] and stops == []
+
+
+def test_a_bus_that_stops_answering_is_lost(watched):
+    robot, warnings, stops = watched
+    handler = FaultReportingHandler(robot, lost_after=20)
+    for _ in range(5):  # a few timeouts happen on a healthy bus
+        handler.handle_timeout(SimpleNamespace(ids=[41]))
+    assert not stops
+    for _ in range(30):  # a lost bus fails every cycle
+        handler.handle_timeout(SimpleNamespace(ids=[41]))
+    assert len(stops) == 1 and "does not answer" in stops[0]

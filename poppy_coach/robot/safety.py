@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 from collections.abc import Callable
 
 from poppy_coach.robot.robot import Robot
@@ -148,9 +149,11 @@ class FaultReportingHandler:
     (50 Hz) while it lasts, the repeats are only logged at debug level.
     """
 
-    def __init__(self, robot: Robot):
+    def __init__(self, robot: Robot, lost_after: int = 20):
         self.robot = robot
+        self.lost_after = lost_after  # timeouts within one second that mean a lost bus
         self._reported: set[str] = set()
+        self._timeouts: list[float] = []
 
     def report(self, reason: str, kind: str) -> None:
         if kind in self._reported:
@@ -160,10 +163,24 @@ class FaultReportingHandler:
         self.robot.fault(reason)
 
     def handle_timeout(self, error: object) -> None:
-        log.warning("bus timeout: %s", getattr(error, "ids", error))
+        self._communication_error(f"bus timeout (motors {getattr(error, 'ids', '?')})")
 
     def handle_communication_error(self, error: object) -> None:
-        log.warning("bus communication error: %s", getattr(error, "instruction_packet", error))
+        self._communication_error(
+            f"bus communication error ({getattr(error, 'instruction_packet', error)})")
+
+    def _communication_error(self, what: str) -> None:
+        # A healthy bus has a rare timeout (pypot only logs them); a lost one (cable out,
+        # adapter gone) fails every sync cycle: that many within a second is a lost bus.
+        now = time.monotonic()
+        self._timeouts = [t for t in self._timeouts if now - t < 1.0] + [now]
+        if len(self._timeouts) >= self.lost_after:
+            self.report(f"the motor bus does not answer ({len(self._timeouts)} errors in 1 s,"
+                        f" last: {what})", "lost")
+        elif len(self._timeouts) == 1:
+            log.warning("%s", what)
+        else:
+            log.debug("%s", what)
 
     handle_input_voltage_error = _motor_error("input voltage")
     handle_angle_limit_error = _motor_error("angle limit")
