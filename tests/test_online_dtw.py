@@ -7,8 +7,10 @@ import pytest
 from poppy_coach.analysis.online_dtw import OnlineDTW
 
 
-def euclidean(frame, refs):
-    return np.linalg.norm(refs - frame, axis=-1)
+def euclidean(reference):
+    def cost(frame, lo, hi):
+        return np.linalg.norm(reference[lo:hi] - frame, axis=-1)
+    return cost
 
 
 def full_dtw_columns(x, ref):
@@ -42,7 +44,7 @@ def test_equals_full_dtw_when_the_band_holds_the_whole_reference():
     ref = curve(np.linspace(0, 1, 30))
     x = curve(np.sort(rng.uniform(0, 1, 45))) + rng.normal(0, 0.02, (45, 3))
     acc = full_dtw_columns(x, ref)
-    dtw = OnlineDTW(ref, euclidean, width=len(ref))
+    dtw = OnlineDTW(len(ref), euclidean(ref), width=len(ref))
     for i, frame in enumerate(x):
         dtw.push(frame)
         np.testing.assert_allclose(dtw._column, acc[i], rtol=1e-12)
@@ -57,7 +59,7 @@ def test_narrow_band_follows_a_time_warp():
     ref = curve(np.linspace(0, 1, m))
     phase = np.linspace(0, 1, 200) ** 1.6
     x = curve(phase) + rng.normal(0, 0.01, (200, 3))
-    dtw = OnlineDTW(ref, euclidean, width=20)
+    dtw = OnlineDTW(m, euclidean(ref), width=20)
     positions = np.array([dtw.push(f) for f in x])
     truth = phase * (m - 1)
     # The end of the movement is found and the position error stays within the band.
@@ -68,13 +70,14 @@ def test_narrow_band_follows_a_time_warp():
 
 def test_cost_per_frame_is_the_band_width_whatever_the_stream_length():
     calls = []
-
-    def counting(frame, refs):
-        calls.append(len(refs))
-        return euclidean(frame, refs)
-
     ref = curve(np.linspace(0, 1, 100))
-    dtw = OnlineDTW(ref, counting, width=16)
+    base = euclidean(ref)
+
+    def counting(frame, lo, hi):
+        calls.append(hi - lo)
+        return base(frame, lo, hi)
+
+    dtw = OnlineDTW(len(ref), counting, width=16)
     for frame in curve(np.linspace(0, 1, 1000)):
         dtw.push(frame)
     assert set(calls) == {16}
@@ -83,7 +86,7 @@ def test_cost_per_frame_is_the_band_width_whatever_the_stream_length():
 
 def test_reset_starts_again_at_the_first_reference_frame():
     ref = curve(np.linspace(0, 1, 50))
-    dtw = OnlineDTW(ref, euclidean, width=12)
+    dtw = OnlineDTW(len(ref), euclidean(ref), width=12)
     for frame in ref:
         dtw.push(frame)
     assert dtw.progress == pytest.approx(1.0)
@@ -93,4 +96,17 @@ def test_reset_starts_again_at_the_first_reference_frame():
 
 def test_rejects_a_reference_too_short():
     with pytest.raises(ValueError):
-        OnlineDTW(np.zeros((1, 3)), euclidean)
+        OnlineDTW(1, euclidean(np.zeros((1, 3))))
+
+
+def test_geodesic_cost_is_the_manifold_distance():
+    from poppy_coach.analysis.features import pose_manifold
+    from poppy_coach.analysis.online_dtw import geodesic_cost
+
+    rng = np.random.default_rng(2)
+    m = pose_manifold()
+    q = rng.normal(size=(6, 11, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    poses = np.concatenate([q, rng.normal(size=(6, 11, 3))], axis=-1).reshape(6, -1)
+    cost = geodesic_cost(m, poses[1:])
+    np.testing.assert_allclose(cost(poses[0], 1, 4), m.dist(poses[0][None], poses[2:5]))

@@ -24,7 +24,9 @@ def test_online_motion_value_equals_the_batch_one(name):
     batch = motion_values(poses, manifold, window=10)
     online = OnlineMotionValue(manifold, window=10, dim=poses.shape[1])
     values = np.array([online.push(p) for p in poses])
-    np.testing.assert_allclose(values, batch, atol=1e-6)
+    # Equal up to where each Karcher iteration stops (the batch one stops for all windows
+    # at once, when the slowest has converged).
+    np.testing.assert_allclose(values, batch, atol=1e-4)
 
 
 def finder(**kw):

@@ -20,16 +20,16 @@ from typing import Callable
 
 import numpy as np
 
-# cost(x (D,), references (n, D)) -> (n,) local distances of one frame to reference frames.
-Cost = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# cost(frame, lo, hi) -> (hi - lo,) local distances of one frame to reference frames lo..hi-1.
+Cost = Callable[[np.ndarray, int, int], np.ndarray]
 
 
 class OnlineDTW:
-    """Align frames pushed one by one to ``reference`` (M, D), starting at reference frame 0.
+    """Align frames pushed one by one to a reference of M frames, from its frame 0.
 
     Args:
-        reference: (M, D) reference frames (e.g. the ideal movement's mean poses).
-        cost: local distance of one frame to several reference frames (geodesic, see
+        n_reference: M, the reference's length (e.g. the ideal movement's steps).
+        cost: local distances of one frame to reference frames lo..hi-1 (geodesic, see
             ``geodesic_cost``).
         width: number of reference frames in the band (the cost per frame).
         lag: how many of them lie behind the current best match (the rest lie ahead: the
@@ -40,21 +40,16 @@ class OnlineDTW:
     distance along the best path).
     """
 
-    def __init__(self, reference: np.ndarray, cost: Cost, width: int = 40, lag: int | None = None):
-        reference = np.asarray(reference, dtype=float)
-        if reference.ndim != 2 or len(reference) < 2:
-            raise ValueError(f"reference must be (M >= 2, D), got shape {reference.shape}")
+    def __init__(self, n_reference: int, cost: Cost, width: int = 40, lag: int | None = None):
+        if n_reference < 2:
+            raise ValueError(f"the reference needs at least 2 frames, got {n_reference}")
         if width < 2:
             raise ValueError(f"band width must be at least 2, got {width}")
-        self.reference = reference
+        self.n_reference = int(n_reference)
         self.cost = cost
-        self.width = min(int(width), len(reference))
+        self.width = min(int(width), self.n_reference)
         self.lag = self.width // 4 if lag is None else int(np.clip(lag, 0, self.width - 1))
         self.reset()
-
-    @property
-    def n_reference(self) -> int:
-        return len(self.reference)
 
     @property
     def progress(self) -> float:
@@ -73,8 +68,7 @@ class OnlineDTW:
         """Add one stream frame; returns the reference frame it is aligned to."""
         m, w = self.n_reference, self.width
         lo = int(np.clip(self.position - self.lag, self._lo, m - w))
-        local = np.asarray(self.cost(np.asarray(frame, dtype=float), self.reference[lo:lo + w]),
-                           dtype=float)
+        local = np.asarray(self.cost(frame, lo, lo + w), dtype=float)
         if self.n_frames == 0:
             # First column: the path starts at (0, 0) and can only go up (vertical steps).
             column = np.cumsum(local) + local[0] if lo == 0 else np.full(w, np.inf)
@@ -108,11 +102,13 @@ class OnlineDTW:
         return c + np.minimum.accumulate(entry - shifted)
 
 
-def geodesic_cost(manifold) -> Cost:
+def geodesic_cost(manifold, reference: np.ndarray) -> Cost:
     """Local cost: geodesic distance on ``manifold`` (anything with ``dist(x, y)`` that
-    broadcasts, e.g. the pose ProductManifold of the features)."""
+    broadcasts, e.g. the pose ProductManifold) to the frames of ``reference`` (M, ambient).
+    The live assessor uses the faster equivalent ``frame_geometry.BaseLog.dist``."""
+    reference = np.asarray(reference, dtype=float)
 
-    def cost(frame: np.ndarray, references: np.ndarray) -> np.ndarray:
-        return manifold.dist(frame[None, :], references)
+    def cost(frame: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        return manifold.dist(np.asarray(frame, dtype=float)[None, :], reference[lo:hi])
 
     return cost

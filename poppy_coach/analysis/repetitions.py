@@ -21,11 +21,13 @@ hold several repetitions with no model yet.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from scipy.signal import find_peaks
 
+from poppy_coach.analysis.frame_geometry import WindowMean
 from poppy_coach.analysis.manifold import ProductManifold
 from poppy_coach.analysis.segmentation import START_MARGIN
 
@@ -44,6 +46,7 @@ class OnlineMotionValue:
 
     def __init__(self, manifold: ProductManifold, window: int, dim: int):
         self.manifold = manifold
+        self._fast = WindowMean(manifold)
         self.window = max(2, int(window))
         self._buffer = np.zeros((self.window, dim))
         self.reset()
@@ -58,18 +61,12 @@ class OnlineMotionValue:
         n = self._count
         if n == 1:
             return 0.0
-        if n < w:
+        if n < w:  # only at the start of a stream: the general (slower) implementation
             poses = self._buffer[:n]
-            mean = self.manifold.karcher_mean(poses)
-        else:
-            poses = self._buffer
-            mean = poses[(n - w + w // 2) % w]
-            for _ in range(_KARCHER_STEPS):
-                step = self.manifold.log(poses, mean).mean(axis=0)
-                mean = self.manifold.exp(step, mean)
-                if float(step @ step) < _KARCHER_TOL:
-                    break
-        return float(np.std(self.manifold.dist(poses, mean)))
+            return float(np.std(self.manifold.dist(poses, self.manifold.karcher_mean(poses))))
+        poses = self._buffer
+        mean = self._fast.mean(poses, poses[(n - w + w // 2) % w], _KARCHER_TOL, _KARCHER_STEPS)
+        return float(np.std(self._fast.dist(poses, mean)))
 
 
 @dataclass(frozen=True)
@@ -126,9 +123,14 @@ class RepetitionFinder:
         self._nearest_frame = -1
 
     def push(self, frame: int, motion: float, progress: float = 0.0,
-             end_distance: float = np.inf) -> list[RepetitionBoundary]:
+             end_distance: float = np.inf,
+             match_progress: Callable[[], float] | None = None) -> list[RepetitionBoundary]:
         """One frame: its index, motion value, and, while a repetition is active, the
-        alignment's progress (0..1) and the pose's distance to the ideal final pose."""
+        alignment's progress (0..1), the pose's distance to the ideal final pose and,
+        optionally, a function giving the progress of the ideal pose that best matches the
+        current pose, ahead of the alignment (asked only when the patient has rested
+        ``rest_frames`` near the final pose while the alignment lags: a poorly done
+        movement loses the alignment, and resting in the final pose still ends it)."""
         moving = motion > self.threshold
         if not self.active:
             events = []
@@ -143,6 +145,11 @@ class RepetitionFinder:
         if frame - self.start + 1 > self.max_frames:
             return self._close("abandon", frame)
         if progress < self.min_progress:
+            # The alignment lags, but the patient rests near the final pose, and that pose
+            # is where the ideal movement ends, not a posture of its middle.
+            if (self._still == self.rest_frames and end_distance < self.leave_distance
+                    and match_progress is not None and match_progress() >= self.min_progress):
+                return self._close("end", frame)
             return []
         if self._still >= self.rest_frames:
             return self._close("end", frame)
@@ -156,11 +163,15 @@ class RepetitionFinder:
             return events
         return []
 
-    def finish(self, frame: int) -> list[RepetitionBoundary]:
-        """The stream ended at ``frame``: end the current repetition if it got far enough."""
+    def finish(self, frame: int, progress: float,
+               match_progress: Callable[[], float] | None = None) -> list[RepetitionBoundary]:
+        """The stream ended at ``frame``: end the current repetition if its alignment (or
+        the best match of the last pose, see ``push``) got far enough, else abandon it."""
         if not self.active:
             return []
-        return self._close("end" if self._nearest_frame >= 0 else "abandon", frame)
+        done = progress >= self.min_progress or (
+            match_progress is not None and match_progress() >= self.min_progress)
+        return self._close("end" if done else "abandon", frame)
 
     def _close(self, kind: str, frame: int) -> list[RepetitionBoundary]:
         self.active = False

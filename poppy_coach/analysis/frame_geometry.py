@@ -1,0 +1,200 @@
+"""Geometry of one frame against fixed bases, fast enough for the live path.
+
+``ProductManifold`` (manifold.py) and ``RiemannianGMM.score_samples`` (gmm.py) are general:
+any batch, any factor subset, checks on every call. For one frame they cost a few hundred
+microseconds each, mostly numpy call overhead, and the live assessor needs, per frame, a
+band of DTW distances, a Karcher mean of the motion-value window and four GMM scores (global
+and three body parts) within a millisecond. Here everything that depends only on the fixed
+bases (GMM means, ideal poses) is precomputed once: each base quaternion's conjugate as a
+4x4 left-multiplication matrix, so that Log of one frame at N bases is one einsum, and the
+precision factors of each factor subset. Same formulas as manifold.py and gmm.py (atan2
+log, q ~ -q), checked against them in tests/test_live.py.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
+
+_LOG_2PI = np.log(2 * np.pi)
+
+
+# Quaternion products as matrices: a * b = L(a) b = R(b) a, with L(a)[i, k] = SIGN_L[i, k] *
+# a[INDEX[i, k]] and R(b)[i, k] = SIGN_R[i, k] * b[INDEX[i, k]].
+_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+_SIGN_L = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=float)
+_SIGN_R = np.array([[1, -1, -1, -1], [1, 1, 1, -1], [1, -1, 1, 1], [1, 1, -1, 1]], dtype=float)
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+class _BlockProduct:
+    """For J quaternions q (J, 4), the (4J, 4J) matrix M with (X @ M)[n, 4j:4j+4] = the
+    product of q_j with X[n, 4j:4j+4] (``side`` "left": q_j * x; "right": x * q_j).
+
+    One BLAS product of all N points and J joints replaces N*J small products; the matrix
+    is filled in place from q with one gather (numpy overhead, not arithmetic, is the cost).
+    """
+
+    def __init__(self, n_joints: int, side: str):
+        sign = _SIGN_L if side == "left" else _SIGN_R
+        j, i, k = np.meshgrid(np.arange(n_joints), np.arange(4), np.arange(4), indexing="ij")
+        # M[4j + k, 4j + i] = P(q_j)[i, k]: the transpose of the block-diagonal product matrix.
+        self._rows = (4 * j + k).ravel()
+        self._cols = (4 * j + i).ravel()
+        self._src = (4 * j + _INDEX[i, k]).ravel()
+        self._sign = sign[i, k].ravel()
+        self.matrix = np.zeros((4 * n_joints, 4 * n_joints))
+
+    def set(self, q_flat: np.ndarray) -> np.ndarray:
+        self.matrix[self._rows, self._cols] = q_flat[self._src] * self._sign
+        return self.matrix
+
+
+class _Layout:
+    """Where the quaternion and Euclidean coordinates of a manifold's points are."""
+
+    def __init__(self, manifold: ProductManifold):
+        s3 = [i for i, f in enumerate(manifold.factors) if isinstance(f, Sphere3)]
+        eu = [i for i, f in enumerate(manifold.factors) if isinstance(f, Euclidean)]
+        amb, tan = manifold.ambient_slices, manifold.tangent_slices
+
+        def idx(slices, factors, width):
+            return np.array([np.arange(slices[i].start, slices[i].stop) for i in factors],
+                            dtype=np.intp).reshape(-1, width)
+
+        self.q_amb, self.q_tan = idx(amb, s3, 4), idx(tan, s3, 3)
+        self.e_amb = np.concatenate([np.arange(amb[i].start, amb[i].stop) for i in eu] or
+                                    [np.zeros(0, np.intp)]).astype(np.intp)
+        self.e_tan = np.concatenate([np.arange(tan[i].start, tan[i].stop) for i in eu] or
+                                    [np.zeros(0, np.intp)]).astype(np.intp)
+        self.tangent_dim = manifold.tangent_dim
+
+
+def _s3_log_of_products(r: np.ndarray) -> np.ndarray:
+    """(..., 4) r = conj(base) * x -> (..., 3) Log_base(x), as manifold.s3_log: q and -q are
+    one rotation (the sign of w is folded into the scale), angle by atan2, and theta/|v|
+    -> 1/|w| as |v| -> 0."""
+    w = r[..., 0]
+    v = r[..., 1:]
+    aw = np.abs(w)
+    nv = np.sqrt(np.einsum("...i,...i->...", v, v))
+    far = nv >= 1e-12
+    scale = np.divide(np.arctan2(nv, aw), nv, out=1.0 / np.maximum(aw, 1e-300), where=far)
+    return v * np.copysign(scale, w)[..., None]
+
+
+class BaseLog:
+    """Log_{b_n}(x) of one point x at N fixed bases b (N, ambient) of ``manifold``."""
+
+    def __init__(self, manifold: ProductManifold, bases: np.ndarray):
+        self.layout = lay = _Layout(manifold)
+        bases = np.asarray(bases, dtype=float)
+        self.n = len(bases)
+        self._q_flat = lay.q_amb.ravel()
+        n_joints = len(lay.q_amb)
+        # conj(b) * x = R(x) conj(b): the bases' conjugates times one matrix built from x.
+        self._conj_bases = (bases[:, lay.q_amb] * _CONJ).reshape(self.n, 4 * n_joints)
+        self._right = _BlockProduct(n_joints, "right")
+        self._eu = bases[:, lay.e_amb]
+        self._n_joints = n_joints
+
+    def __call__(self, x: np.ndarray, lo: int = 0, hi: int | None = None) -> np.ndarray:
+        """(hi - lo, tangent) tangent vectors of x at bases lo..hi-1."""
+        lay = self.layout
+        hi = self.n if hi is None else hi
+        out = np.empty((hi - lo, lay.tangent_dim))
+        r = self._conj_bases[lo:hi] @ self._right.set(x[self._q_flat])
+        out[:, lay.q_tan] = _s3_log_of_products(r.reshape(hi - lo, self._n_joints, 4))
+        out[:, lay.e_tan] = x[lay.e_amb] - self._eu[lo:hi]
+        return out
+
+    def dist(self, x: np.ndarray, lo: int = 0, hi: int | None = None) -> np.ndarray:
+        v = self(x, lo, hi)
+        return np.sqrt(np.einsum("nd,nd->n", v, v))
+
+
+class WindowMean:
+    """Karcher means and distances of small sets of points (the motion-value window) on a
+    manifold, as ProductManifold.karcher_mean iterates: mu <- Exp_mu(mean Log_mu(x)) until
+    the squared step is under ``tol``, from a given start."""
+
+    def __init__(self, manifold: ProductManifold):
+        self.layout = lay = _Layout(manifold)
+        self._q_flat = lay.q_amb.ravel()
+        self._n_joints = len(lay.q_amb)
+        self._left = _BlockProduct(self._n_joints, "left")
+        self._expo = np.empty((self._n_joints, 4))
+
+    def _logs(self, q: np.ndarray, mu_q: np.ndarray) -> np.ndarray:
+        """(W, 4J) quaternions -> (W, J, 3) Log at mu (J, 4)."""
+        r = q @ self._left.set((mu_q * _CONJ).ravel())
+        return _s3_log_of_products(r.reshape(len(q), self._n_joints, 4))
+
+    def mean(self, points: np.ndarray, start: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
+        lay = self.layout
+        q = points[:, self._q_flat]
+        e_mean = points[:, lay.e_amb].mean(axis=0)  # the Euclidean factors' mean, exactly
+        mu_q = start[lay.q_amb].copy()
+        mu_e = start[lay.e_amb].copy()
+        for _ in range(max_iter):
+            uq = self._logs(q, mu_q).mean(axis=0)  # (J, 3)
+            ue = e_mean - mu_e
+            if float(np.einsum("ji,ji->", uq, uq) + ue @ ue) < tol:
+                break
+            theta = np.sqrt(np.einsum("ji,ji->j", uq, uq))
+            self._expo[:, 0] = np.cos(theta)
+            self._expo[:, 1:] = uq * np.divide(np.sin(theta), theta, out=np.ones_like(theta),
+                                               where=theta > 1e-12)[:, None]
+            mu_q = (self._expo.reshape(1, -1) @ self._left.set(mu_q.ravel())).reshape(-1, 4)
+            mu_q /= np.sqrt(np.einsum("ja,ja->j", mu_q, mu_q))[:, None]
+            mu_e = e_mean
+        mean = np.empty_like(start)
+        mean[lay.q_amb] = mu_q
+        mean[lay.e_amb] = mu_e
+        return mean
+
+    def dist(self, points: np.ndarray, base: np.ndarray) -> np.ndarray:
+        """(W,) geodesic distances of points (W, ambient) to one base."""
+        lay = self.layout
+        vq = self._logs(points[:, self._q_flat], base[lay.q_amb])
+        ve = points[:, lay.e_amb] - base[lay.e_amb]
+        return np.sqrt(np.einsum("wji,wji->w", vq, vq) + np.einsum("wi,wi->w", ve, ve))
+
+
+class FrameScorer:
+    """log p(x) of one point under a fitted RiemannianGMM, for several factor subsets at once.
+
+    ``subsets`` maps a name to factor indices (None: all factors). One Log of x at the K
+    means serves every subset (a subset's tangent coordinates are a sub-vector), and each
+    subset's precision factor is the one ``RiemannianGMM`` uses for its marginal.
+    """
+
+    def __init__(self, gmm, subsets: dict[str, Sequence[int] | None]):
+        manifold = gmm.manifold_
+        self._log = BaseLog(manifold, gmm.means_)
+        self._log_weights = np.log(gmm.weights_)
+        self._parts = []
+        for name, factors in subsets.items():
+            key = tuple(range(manifold.n_factors)) if factors is None else tuple(factors)
+            _, _, tan = manifold.sub_manifold(key)
+            cov = gmm.covariances_[:, tan[:, None], tan[None, :]]
+            chol = np.linalg.cholesky(cov)
+            eye = np.eye(len(tan))
+            prec = np.stack([np.linalg.solve(c, eye).T for c in chol])  # U with U U^T = S^-1
+            prec = np.triu(prec)
+            const = (-0.5 * len(tan) * _LOG_2PI + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
+                     + self._log_weights)
+            self._parts.append((name, tan, prec, const))
+
+    def __call__(self, x: np.ndarray) -> dict[str, float]:
+        v = self._log(x)  # (K, tangent)
+        out = {}
+        for name, tan, prec, const in self._parts:
+            z = np.matmul(v[:, None, tan], prec)[:, 0]
+            a = const - 0.5 * np.einsum("ke,ke->k", z, z)
+            top = a.max()
+            out[name] = float(top + np.log(np.exp(a - top).sum()))
+        return out

@@ -1,0 +1,434 @@
+"""The live assessor: skeleton frames in, one at a time; coaching events out.
+
+Per frame, at a cost that does not depend on how long the stream has run:
+ 1. occluded joints (tracking state NOT_TRACKED, and INFERRED if asked) keep their last
+    tracked position and orientation, so that one lost wrist does not throw the pose away;
+    the frame is then left out of the scores of the levels it touches (below);
+ 2. pose features (``features.pose_features``, the model's feature function) with a running
+    median spine length;
+ 3. the motion value of the last W frames (``repetitions.OnlineMotionValue``, the same value
+    as ``segmentation.motion_values``) feeds ``repetitions.RepetitionFinder``;
+ 4. during a repetition: online DTW to the ideal movement (``online_dtw.OnlineDTW``, a band
+    of reference frames), the frame's GMM log-likelihoods at its aligned ideal time (global
+    and per body part) and its tangent deviation from the ideal pose, as
+    ``model._score`` and ``model._classifier_features`` take them offline;
+ 5. when the aligned ideal time enters the next of the model's segments (``model.segments``,
+    key frames of the ideal movement): SegmentScored for the one left, SegmentBoundary.
+
+At the end of a repetition: the model's calibration turns the frames' log-likelihoods into
+percents (global, body parts), the model's classifier names the error from the mean
+deviation, and ErrorRecognised (when confident) and RepetitionEnded are emitted. Frames of
+the current repetition are kept in fixed arrays (at most ``max_frames``), because a
+back-to-back end is found a few frames late and those frames belong to the next one.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from poppy_coach.analysis import dtw
+from poppy_coach.analysis.advice import default_advice
+from poppy_coach.analysis.assessment import recognise_error
+from poppy_coach.analysis.classifier import UNKNOWN
+from poppy_coach.analysis.features import (BODY_PART_NAMES, body_part_factors, pose_features,
+                                           pose_manifold, spine_length)
+from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer
+from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored, frame_log_likelihood
+from poppy_coach.analysis.online_dtw import OnlineDTW
+from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
+from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
+from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, Tracking
+from poppy_coach.errors import RecordingError
+
+log = logging.getLogger(__name__)
+
+_RATE_FRAMES = 5  # frames whose timestamps give the frame rate (hence the window W)
+_SCALE_FRAMES = 300  # spine lengths kept for the running median
+_MIN_KEPT = 0.25  # a level keeps its occluded frames when fewer than this share is clean
+
+
+# -- events ------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class LiveEvent:
+    t: float
+
+    def to_json(self) -> dict:
+        return {"type": type(self).__name__, **asdict(self)}
+
+
+@dataclass(frozen=True)
+class RepetitionStarted(LiveEvent):
+    index: int
+
+
+@dataclass(frozen=True)
+class SegmentBoundary(LiveEvent):
+    index: int  # the segment that begins
+    kind: str  # "transition" | "hold"
+
+
+@dataclass(frozen=True)
+class SegmentScored(LiveEvent):
+    index: int
+    start: float
+    end: float
+    score: float  # percent (global level)
+
+
+@dataclass(frozen=True)
+class ErrorRecognised(LiveEvent):
+    label: str
+    body_part: str
+    confidence: float
+    advice: str
+
+
+@dataclass(frozen=True)
+class RepetitionEnded(LiveEvent):
+    index: int
+    start: float
+    end: float
+    global_score: float
+    body_parts: dict[str, float]
+    segments: list[dict]
+    error: dict | None
+    occluded: dict[str, float] = field(default_factory=dict)  # share of frames per body part
+
+
+@dataclass(frozen=True)
+class RepetitionAbandoned(LiveEvent):
+    """A started repetition that never reached the end of the movement (too long, or the
+    stream ended first); nothing is scored."""
+
+    index: int
+    start: float
+
+
+# -- the assessor --------------------------------------------------------------------------------
+
+
+# Joints of each body part, rows padded by repeating a joint: one fancy index per frame.
+_PART_JOINTS = np.array([[int(j) for j in (BODY_PARTS[p] * 2)[:4]] for p in BODY_PART_NAMES])
+_SCALE_EVERY = 10  # frames between updates of the running median spine length
+_SPINE = BODY_PART_NAMES.index("spine")
+
+
+class LiveAssessor:
+    """Assess a stream of skeleton frames against an ExerciseModel, frame by frame.
+
+    Args:
+        model: the exercise's model.
+        language: of the advice sentences ("en" or "fr").
+        min_confidence: classifier confidence needed to report an error (None: the
+            classifier's own threshold).
+        strategy: segmentation strategy of ``model.segments``.
+        band: online DTW band, as a fraction of the ideal movement's steps.
+        hold_inferred: treat INFERRED joints as occluded too (NOT_TRACKED always are).
+        frame_rate: frames per second (None: measured from the first timestamps).
+        min_progress, rest_frames, leave_fraction, min_length, max_length: repetition
+            finding (see ``RepetitionFinder``); leave_fraction is of the ideal movement's
+            excursion from its final pose, min_length and max_length of the ideal
+            movement's length (a shorter repetition is abandoned, not scored), rest_frames
+            defaults to twice the motion window (1 s).
+    """
+
+    def __init__(self, model: ExerciseModel, language: str = "en",
+                 min_confidence: float | None = None, strategy: str = TRANSITIONS_AND_HOLDS,
+                 band: float = 0.2, hold_inferred: bool = False,
+                 frame_rate: float | None = None, min_progress: float = 0.85,
+                 rest_frames: int | None = None, leave_fraction: float = 0.25,
+                 min_length: float = 0.3, max_length: float = 3.0):
+        self.model = model
+        self.language = language
+        self.min_confidence = min_confidence
+        self.segments = model.segments[strategy]
+        self.hold_inferred = hold_inferred
+        self._frame_rate = frame_rate
+        self._min_progress = min_progress
+        self._rest_frames = rest_frames
+        self._advice = default_advice()
+        ideal = model.ideal_means
+        m = len(ideal)
+        self._ideal_log = BaseLog(pose_manifold(), ideal)
+        self._scorer = FrameScorer(model.gmm, {lv: (None if lv == "global" else
+                                                    body_part_factors(lv)) for lv in LEVELS})
+        self._dtw = OnlineDTW(m, self._ideal_log.dist, width=max(8, int(round(band * m))))
+        excursion = float(self._ideal_log.dist(ideal[-1]).max())
+        self._leave = leave_fraction * excursion
+        self._max_frames = int(np.ceil(max_length * m))
+        self._min_frames = int(np.ceil(min_length * m))
+        self._finder: RepetitionFinder | None = None
+        self._motion: OnlineMotionValue | None = None
+        self.repetitions = 0
+        self._t0_frames: list[tuple[float, np.ndarray]] = []
+        self._index = 0
+        # Per-frame records of the current repetition (and of the recent past, for replay).
+        n = self._max_frames + START_MARGIN + 2
+        self._ring = n
+        self._times = np.zeros(n)
+        self._poses = np.zeros((n, ideal.shape[1]))
+        self._occluded = np.zeros((n, len(BODY_PART_NAMES)), dtype=bool)
+        self._frame_scores = np.zeros((n, len(LEVELS)))
+        self._ideal_index = np.zeros(n, dtype=int)
+        self._held_positions = np.zeros((N_JOINTS, 3))
+        self._held_orientations = np.zeros((N_JOINTS, 4))
+        self._seen = np.zeros(N_JOINTS, dtype=bool)
+        self._scales = np.zeros(_SCALE_FRAMES)
+        self._n_scales = 0
+        self._scale: float | None = None
+        self._frame = 0
+        self._last_pose: np.ndarray | None = None
+        self._reset_repetition()
+
+    # -- public ----------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Forget the current repetition (e.g. the patient left); wait for rest and motion."""
+        if self._finder is not None:
+            self._finder.reset()
+        self._reset_repetition()
+
+    def push(self, t: float, positions: np.ndarray, orientations: np.ndarray,
+             tracking: np.ndarray) -> list[LiveEvent]:
+        """One skeleton frame (stream time t in seconds, Kinect v2 joints); its events."""
+        pose, occluded = self._pose(t, positions, orientations, tracking)
+        i = self._frame
+        self._frame += 1
+        k = i % self._ring
+        self._times[k], self._poses[k], self._occluded[k] = t, pose, occluded
+        if self._motion is None:
+            self._t0_frames.append((t, pose))
+            if len(self._t0_frames) < _RATE_FRAMES and self._frame_rate is None:
+                return []
+            self._start_motion()
+            events = []
+            for j in range(i - len(self._t0_frames) + 1, i + 1):
+                events += self._step(j, self._motion.push(self._poses[j % self._ring]))
+            self._t0_frames = []
+            return events
+        return self._step(i, self._motion.push(pose))
+
+    def finish(self) -> list[LiveEvent]:
+        """The stream ended: end (score) the repetition in progress if it got far enough."""
+        if self._finder is None or not self._finder.active:
+            return []
+        last = self._frame - 1
+        return self._apply(self._finder.finish(last, self._dtw.progress, self._match_progress),
+                           last)
+
+    # -- per frame -------------------------------------------------------------------------------
+
+    def _pose(self, t, positions, orientations, tracking) -> tuple[np.ndarray, np.ndarray]:
+        p = np.asarray(positions, dtype=float)
+        q = np.asarray(orientations, dtype=float)
+        s = np.asarray(tracking)
+        where = f"frame at t={t!r}"
+        if p.shape != (N_JOINTS, 3) or q.shape != (N_JOINTS, 4) or s.shape != (N_JOINTS,):
+            raise RecordingError("live stream", f"expected positions (25, 3), orientations "
+                                 f"(25, 4), tracking (25,), got {p.shape}, {q.shape}, {s.shape}",
+                                 where=where)
+        if not (np.isfinite(p).all() and np.isfinite(q).all() and np.isfinite(t)):
+            raise RecordingError("live stream", "not finite (NaN or infinite)", where=where)
+        lost = s < (Tracking.TRACKED if self.hold_inferred else Tracking.INFERRED)
+        lost |= np.linalg.norm(q, axis=-1) < 0.5  # no orientation: hold it too
+        fresh = ~lost | ~self._seen
+        self._held_positions[fresh] = p[fresh]
+        self._held_orientations[fresh] = q[fresh]
+        self._seen |= ~lost
+        occluded = lost[_PART_JOINTS].any(axis=1)
+        if not occluded[_SPINE]:
+            self._scales[self._n_scales % _SCALE_FRAMES] = spine_length(self._held_positions)
+            self._n_scales += 1
+            n = min(self._n_scales, _SCALE_FRAMES)
+            if n < _SCALE_EVERY or self._n_scales % _SCALE_EVERY == 0:
+                self._scale = float(np.median(self._scales[:n]))
+        if self._scale is None:
+            self._scale = float(spine_length(p))
+        pose = pose_features(self._held_positions, self._held_orientations, scale=self._scale,
+                             reference=self._last_pose)
+        self._last_pose = pose
+        return pose, occluded
+
+    def _start_motion(self) -> None:
+        rate = self._frame_rate
+        if rate is None:
+            steps = np.diff([t for t, _ in self._t0_frames])
+            rate = 1.0 / float(np.median(steps)) if len(steps) and np.median(steps) > 0 else 30.0
+        window = max(2, int(round(self.model.window_seconds * rate)))
+        self._motion = OnlineMotionValue(pose_manifold(), window, self.model.ideal_means.shape[1])
+        self._finder = RepetitionFinder(
+            self.model.motion_threshold, self._leave, self._max_frames,
+            min_progress=self._min_progress,
+            rest_frames=2 * window if self._rest_frames is None else self._rest_frames)
+
+    def _step(self, i: int, motion: float) -> list[LiveEvent]:
+        events: list[LiveEvent] = []
+        if self._finder.active:
+            events += self._align(i)
+            end_distance = float(self._ideal_log.dist(self._poses[i % self._ring],
+                                                      self._dtw.n_reference - 1,
+                                                      self._dtw.n_reference)[0])
+            boundaries = self._finder.push(i, motion, self._dtw.progress, end_distance,
+                                           self._match_progress)
+        else:
+            boundaries = self._finder.push(i, motion)
+        return events + self._apply(boundaries, i)
+
+    def _match_progress(self) -> float:
+        """Progress of the ideal pose nearest to the last pose, from the alignment on."""
+        lo = self._dtw.position
+        n = self._dtw.n_reference
+        nearest = lo + int(np.argmin(self._ideal_log.dist(self._poses[self._rep_last % self._ring],
+                                                          lo, n)))
+        return nearest / (n - 1)
+
+    def _apply(self, boundaries, i: int) -> list[LiveEvent]:
+        events: list[LiveEvent] = []
+        for b in boundaries:
+            if b.kind == "start":
+                events += self._begin(b.frame, i)
+            elif b.kind == "end":
+                events += self._end(b.frame)
+            else:
+                events += self._abandon(b.frame)
+        return events
+
+    def _abandon(self, frame: int) -> list[LiveEvent]:
+        t = float(self._times[frame % self._ring])
+        log.info("repetition %d abandoned at t=%.2f", self._index, t)
+        event = RepetitionAbandoned(t, self._index, self._rep_start_t)
+        self._reset_repetition()
+        return [event]
+
+    def _align(self, i: int) -> list[LiveEvent]:
+        """Add frame i to the repetition: alignment, scores, deviation, segment events."""
+        k = i % self._ring
+        pose = self._poses[k]
+        j = self._dtw.push(pose)
+        t_ideal = self.model.ideal_times[j]
+        self._ideal_index[k] = j
+        scores = self._scorer(np.concatenate([[t_ideal], pose]))
+        self._frame_scores[k] = [scores[lv] for lv in LEVELS]
+        self._rep_last = i
+        events: list[LiveEvent] = []
+        self._reached = max(self._reached, j)
+        while (self._segment < len(self.segments) - 1
+               and self._reached >= self.segments[self._segment].end):
+            events += self._close_segment(i - 1, float(self._times[k]))
+            self._segment += 1
+            self._segment_first = i
+            events.append(SegmentBoundary(float(self._times[k]), self._segment,
+                                          self.segments[self._segment].kind))
+        return events
+
+    # -- repetition bookkeeping ------------------------------------------------------------------
+
+    def _reset_repetition(self) -> None:
+        self._dtw.reset()
+        self._rep_first = -1
+        self._rep_last = -1
+        self._rep_start_t = 0.0
+        self._reached = 0
+        self._segment = 0
+        self._segment_first = -1
+        self._segment_results: list[dict] = []
+
+    def _begin(self, start: int, now: int) -> list[LiveEvent]:
+        """A repetition starts at frame ``start`` (<= now): align the frames since then."""
+        self._reset_repetition()
+        start = max(start, now - self._ring + 1, 0)
+        self._rep_first = start
+        self._rep_start_t = float(self._times[start % self._ring])
+        self._segment_first = start
+        events: list[LiveEvent] = [RepetitionStarted(self._rep_start_t, self._index)]
+        for j in range(start, now + 1):
+            events += self._align(j)
+        return events
+
+    def _rows(self, first: int, last: int) -> np.ndarray:
+        return np.arange(first, last + 1) % self._ring
+
+    def _level_percent(self, rows: np.ndarray, level: int) -> float:
+        """Mean percent of the frames at a level, leaving out the frames where the level's
+        joints were occluded (all of them are kept when too few would be left)."""
+        frames = self._frame_scores[rows, level]
+        hidden = (self._occluded[rows].any(axis=1) if LEVELS[level] == "global"
+                  else self._occluded[rows, BODY_PART_NAMES.index(LEVELS[level])])
+        if (~hidden).mean() >= _MIN_KEPT:
+            frames = frames[~hidden]
+        return self.model.calibration.percent(LEVELS[level], frames)
+
+    def _close_segment(self, last: int, t: float) -> list[LiveEvent]:
+        """Score the current segment, frames [its first, last]; the event is at time t."""
+        first = self._segment_first
+        if last < first:
+            return []
+        rows = self._rows(first, last)
+        score = self._level_percent(rows, 0)
+        result = {"index": self._segment, "kind": self.segments[self._segment].kind,
+                  "start": float(self._times[first % self._ring]),
+                  "end": float(self._times[last % self._ring]), "score": score}
+        self._segment_results.append(result)
+        return [SegmentScored(t, self._segment, result["start"], result["end"], score)]
+
+    def _realign(self, rows: np.ndarray) -> None:
+        """Align the repetition's frames again, both ends known, with the offline DTW and
+        rescore them (``model.frame_log_likelihood``). Only for a repetition whose online
+        alignment lagged behind (a poorly done movement matches no ideal pose, and the band
+        stalls): once per such repetition, O(its length x ideal length)."""
+        model = self.model
+        poses = self._poses[rows]
+        alignment = dtw.align(poses, model.ideal_means, pose_manifold(), model.band)
+        j = alignment.index_of_x(len(rows))
+        self._ideal_index[rows] = j
+        times = model.ideal_times[j]
+        for n, level in enumerate(LEVELS):
+            self._frame_scores[rows, n] = frame_log_likelihood(model.gmm, times, poses, level)
+
+    def _end(self, end: int) -> list[LiveEvent]:
+        first = self._rep_first
+        end = min(end, self._rep_last)
+        rows = self._rows(first, end)
+        if end - first + 1 < self._min_frames:
+            return self._abandon(end)
+        t_end = float(self._times[end % self._ring])
+        if self._dtw.progress < self._min_progress:
+            self._realign(rows)
+        events = self._close_segment(end, t_end)
+        percents = {lv: self._level_percent(rows, n) for n, lv in enumerate(LEVELS)}
+        error = self._error(rows)
+        if error is not None:
+            events.append(ErrorRecognised(t_end, error["label"], error["body_part"],
+                                          error["confidence"], error["advice"]))
+        occluded = {p: float(self._occluded[rows, n].mean())
+                    for n, p in enumerate(BODY_PART_NAMES)}
+        events.append(RepetitionEnded(
+            t_end, self._index, self._rep_start_t, t_end, percents["global"],
+            {p: percents[p] for p in BODY_PART_NAMES}, list(self._segment_results), error,
+            occluded))
+        log.info("repetition %d: %.2f-%.2f s, %.0f %%%s", self._index, self._rep_start_t,
+                 t_end, percents["global"], f", {error['label']}" if error else "")
+        self._index += 1
+        self.repetitions += 1
+        self._reset_repetition()
+        return events
+
+    def _error(self, rows: np.ndarray) -> dict | None:
+        """The model's classifier on the repetition's frames (``assessment.recognise_error``,
+        as offline), if it names an error confidently enough."""
+        j = self._ideal_index[rows]
+        scored = Scored(0, None, j, self.model.ideal_times[j], self._frame_scores[rows],
+                        self._frame_scores[rows].mean(axis=0))
+        report = recognise_error(self.model, self._poses[rows], scored, self._advice,
+                                 self.language)
+        if report is None or report.label == UNKNOWN:
+            return None
+        if self.min_confidence is not None and report.confidence < self.min_confidence:
+            return None
+        return {"label": report.label, "body_part": report.body_part,
+                "confidence": report.confidence, "advice": report.advice or ""}

@@ -1,0 +1,227 @@
+"""The live assessor on the real KERAAL recordings: it agrees with the offline assessment,
+counts repetitions in a continuous stream, survives occluded joints, keeps a fixed memory;
+and its fast per-frame geometry equals the general one."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from poppy_coach.analysis.assessment import assess
+from poppy_coach.analysis.features import body_part_factors, pose_manifold, time_pose_manifold
+from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer, WindowMean
+from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, RepetitionStarted,
+                                       SegmentBoundary, SegmentScored)
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.analysis.skeleton import BODY_PARTS, Tracking
+from poppy_coach.errors import RecordingError
+from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
+
+KERAAL = SHARED_DATA_DIR / "keraal"
+pytestmark = pytest.mark.skipif(not (KERAAL / "index.csv").is_file(),
+                                reason=f"no KERAAL data in {KERAAL}")
+ROWS = list(csv.DictReader(open(KERAAL / "index.csv"))) if (KERAAL / "index.csv").is_file() else []
+
+
+def read(row):
+    from poppy_coach.recordings import read_recording
+
+    return read_recording(KERAAL / row["file"])
+
+
+_MODELS: dict[str, ExerciseModel] = {}
+
+
+def model_for(exercise: str) -> ExerciseModel:
+    """The shipped model when there is one, else one learned here from the same data (the
+    live and the offline assessments below always use the same model)."""
+    if exercise not in _MODELS:
+        path = MODELS_DIR / f"{exercise}.npz"
+        if path.is_file():
+            _MODELS[exercise] = ExerciseModel.load(path)
+        else:
+            rows = [r for r in ROWS if r["exercise"] == exercise]
+            _MODELS[exercise] = ExerciseModel.fit(
+                exercise, [read(r) for r in rows if r["label"] == "correct"],
+                [(read(r), r["error"], r["body_part"]) for r in rows if r["label"] == "error"])
+    return _MODELS[exercise]
+
+
+def stream(assessor, recording, t0=0.0, tracking=None):
+    events = []
+    track = recording.tracking if tracking is None else tracking
+    for i in range(recording.n_frames):
+        events += assessor.push(t0 + recording.timestamps[i], recording.positions[i],
+                                recording.orientations[i], track[i])
+    return events
+
+
+def ended(events):
+    return [e for e in events if isinstance(e, RepetitionEnded)]
+
+
+@pytest.mark.parametrize("row", ROWS, ids=[r["file"].split("/")[-1] for r in ROWS])
+def test_live_agrees_with_the_offline_assessment(row):
+    model = model_for(row["exercise"])
+    recording = read(row)
+    offline = assess(model, recording)
+    assessor = LiveAssessor(model)
+    events = stream(assessor, recording) + assessor.finish()
+    reps = ended(events)
+    assert len(reps) == 1, [type(e).__name__ for e in events]
+    live = reps[0]
+    assert abs(live.global_score - offline.global_score) <= 10
+    offline_error = None if offline.error is None or offline.error.label == "unknown" else (
+        offline.error.label, offline.error.body_part)
+    live_error = None if live.error is None else (live.error["label"], live.error["body_part"])
+    assert live_error == offline_error
+    # The events of a repetition come in order, with scored segments inside it (a fidget
+    # after the end may start a repetition that is then abandoned, unscored).
+    kinds = [type(e).__name__ for e in events]
+    assert kinds[0] == "RepetitionStarted"
+    after = kinds[kinds.index("RepetitionEnded") + 1:]
+    assert not after or (after[0] == "RepetitionStarted" and after[-1] == "RepetitionAbandoned")
+    segments = [e for e in events if isinstance(e, SegmentScored)]
+    assert segments and all(0 <= s.score <= 100 and s.start <= s.end for s in segments)
+    assert all(e.to_json()["type"] == type(e).__name__ for e in events)
+
+
+def rest(recording, seconds):
+    """Frames of the recording's last pose held still for ``seconds``."""
+    n = int(seconds * recording.frame_rate)
+    return (np.repeat(recording.positions[-1:], n, 0), np.repeat(recording.orientations[-1:], n, 0),
+            np.repeat(recording.tracking[-1:], n, 0))
+
+
+@pytest.mark.parametrize("exercise", ["CTK", "ELK", "RTK"])
+def test_a_stream_of_several_executions_counts_each_repetition(exercise):
+    rows = [r for r in ROWS if r["exercise"] == exercise][::2]
+    assessor = LiveAssessor(model_for(exercise))
+    events, t = [], 0.0
+    dt = 1 / 20
+    for row in rows:
+        recording = read(row)
+        events += stream(assessor, recording, t)
+        t += recording.duration + dt
+        for p, q, s in zip(*rest(recording, 2.0)):
+            events += assessor.push(t, p, q, s)
+            t += dt
+    events += assessor.finish()
+    assert len(ended(events)) == len(rows) == assessor.repetitions
+    assert len([e for e in events if isinstance(e, RepetitionStarted)]) == len(rows)
+
+
+def test_an_occluded_arm_does_not_wreck_the_scores():
+    row = next(r for r in ROWS if r["file"].endswith("RTK-C-1.txt"))
+    model = model_for("RTK")
+    recording = read(row)
+    clean = ended(stream(LiveAssessor(model), recording))
+    # The left arm is lost for 1.5 s mid-movement: the sensor reports it NOT_TRACKED, with
+    # positions thrown far off (what a lost joint looks like).
+    arm = [int(j) for j in BODY_PARTS["left_arm"]]
+    frames = slice(60, 90)
+    positions = recording.positions.copy()
+    positions[frames, arm] += 0.5
+    tracking = recording.tracking.copy()
+    tracking[frames, arm] = Tracking.NOT_TRACKED
+    lost = type(recording)(recording.timestamps, positions, recording.orientations, tracking)
+    held = LiveAssessor(model)
+    occluded = ended(stream(held, lost, tracking=tracking) + held.finish())
+    # The same frames declared TRACKED: what the scores would be without the handling.
+    naive = LiveAssessor(model)
+    wrecked = ended(stream(naive, lost, tracking=recording.tracking) + naive.finish())
+    assert len(clean) == len(occluded) == 1
+    assert abs(occluded[0].global_score - clean[0].global_score) <= 10
+    assert abs(occluded[0].body_parts["left_arm"] - clean[0].body_parts["left_arm"]) <= 10
+    assert occluded[0].occluded["left_arm"] > 0.1 and occluded[0].occluded["spine"] == 0
+    assert not wrecked or wrecked[0].body_parts["left_arm"] < occluded[0].body_parts["left_arm"] - 10
+
+
+def test_memory_does_not_grow_with_the_stream():
+    row = next(r for r in ROWS if r["file"].endswith("CTK-C-0.txt"))
+    recording = read(row)
+    assessor = LiveAssessor(model_for("CTK"))
+    sizes = None
+    t = 0.0
+    for _ in range(4):
+        stream(assessor, recording, t)
+        t += recording.duration + 0.05
+        now = {k: v.nbytes for k, v in vars(assessor).items() if isinstance(v, np.ndarray)}
+        assert sizes is None or now == sizes
+        sizes = now
+    assert assessor.repetitions >= 3
+
+
+def test_reset_forgets_the_repetition_in_progress():
+    row = next(r for r in ROWS if r["file"].endswith("ELK-C-0.txt"))
+    recording = read(row)
+    assessor = LiveAssessor(model_for("ELK"))
+    half = recording.slice(0, recording.n_frames // 2)
+    events = stream(assessor, half)
+    assert any(isinstance(e, RepetitionStarted) for e in events)
+    assessor.reset()
+    assert assessor.finish() == [] and assessor.repetitions == 0
+
+
+def test_a_malformed_frame_is_a_recording_error():
+    assessor = LiveAssessor(model_for("CTK"))
+    good = read(ROWS[0])
+    with pytest.raises(RecordingError, match="expected positions"):
+        assessor.push(0.0, good.positions[0][:20], good.orientations[0], good.tracking[0])
+    bad = good.positions[0].copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(RecordingError, match="not finite"):
+        assessor.push(0.0, bad, good.orientations[0], good.tracking[0])
+
+
+def test_segment_boundaries_follow_the_ideal_movement():
+    row = next(r for r in ROWS if r["file"].endswith("RTK-C-0.txt"))
+    model = model_for("RTK")
+    events = stream(LiveAssessor(model), read(row))
+    boundaries = [e for e in events if isinstance(e, SegmentBoundary)]
+    kinds = [s.kind for s in model.segments["transitions_and_holds"][1:]]
+    assert [b.kind for b in boundaries] == kinds[:len(boundaries)]
+    assert len(boundaries) >= len(kinds) - 1
+
+
+# -- the fast per-frame geometry equals the general one --------------------------------------
+
+
+def random_poses(n, seed):
+    rng = np.random.default_rng(seed)
+    q = rng.normal(size=(n, 11, 4))
+    q /= np.linalg.norm(q, axis=-1, keepdims=True)
+    return np.concatenate([q, rng.normal(size=(n, 11, 3))], axis=-1).reshape(n, -1)
+
+
+def test_base_log_equals_the_manifold_log():
+    m = pose_manifold()
+    bases, x = random_poses(7, 0), random_poses(1, 1)[0]
+    np.testing.assert_allclose(BaseLog(m, bases)(x, 2, 6), m.log(x[None], bases[2:6]),
+                               atol=1e-12)
+    flipped = x.reshape(11, 7).copy()
+    flipped[:, :4] *= -1  # q and -q are the same rotation
+    np.testing.assert_allclose(BaseLog(m, bases)(flipped.ravel()), m.log(x[None], bases),
+                               atol=1e-12)
+
+
+def test_window_mean_equals_the_karcher_mean():
+    m = pose_manifold()
+    poses = random_poses(1, 2) + 0.05 * random_poses(10, 3)
+    poses = m.project(poses)
+    fast = WindowMean(m)
+    mean = fast.mean(poses, poses[5], 1e-14, 100)
+    np.testing.assert_allclose(m.dist(mean, m.karcher_mean(poses, tol=1e-14, max_iter=100)), 0,
+                               atol=1e-6)
+    np.testing.assert_allclose(fast.dist(poses, mean), m.dist(poses, mean), atol=1e-12)
+
+
+def test_frame_scorer_equals_the_gmm_scores():
+    model = model_for("CTK")
+    levels = {"global": None, "left_arm": body_part_factors("left_arm")}
+    scorer = FrameScorer(model.gmm, levels)
+    x = np.concatenate([[0.4], model.ideal_means[80]]) + 0.01 * random_poses(1, 4)[0, 0]
+    x = time_pose_manifold().project(x)
+    got = scorer(x)
+    for name, factors in levels.items():
+        assert got[name] == pytest.approx(float(model.gmm.score_samples(x, factors)), rel=1e-9)
