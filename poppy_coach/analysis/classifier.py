@@ -8,7 +8,8 @@ deviations look like an unseen correct execution's). Labels are "E1:left_arm" st
 and body part.
 
 Confidence is a softmax of the SVM decision values with one temperature, fitted by
-leave-one-out on the training recordings (maximum likelihood of the held-out labels), so it
+leave-one-out on the training recordings (likelihood of the held-out labels, smoothed by
+Laplace's rule so that a perfect score on few recordings does not mean certainty), so it
 reflects how separable the known errors were. Below ``min_confidence`` the prediction is
 "unknown" and no advice is given.
 
@@ -102,11 +103,18 @@ class ErrorClassifier:
             held_out[i] = z[i] @ coef.T + intercept
         self.loo_accuracy_ = float(np.mean(held_out.argmax(axis=1) == y))
 
-        def nll(log_t: float) -> float:
-            return -float(np.sum(log_softmax(np.exp(log_t) * held_out, axis=1)[np.arange(len(y)), y]))
+        # Soft targets: with n held-out predictions of which w were wrong, Laplace's rule
+        # puts the error rate at (w + 1) / (n + 2), never 0; so perfectly separated training
+        # recordings do not make the confidence infinite.
+        n_classes = len(self.classes_)
+        eps = (np.sum(held_out.argmax(axis=1) != y) + 1) / (len(y) + 2)
+        targets = np.full((len(y), n_classes), eps / max(n_classes - 1, 1))
+        targets[np.arange(len(y)), y] = 1 - eps
 
-        # Bounded: with perfectly separated held-out decisions the likelihood keeps rising.
-        res = minimize_scalar(nll, bounds=(np.log(0.05), np.log(20.0)), method="bounded")
+        def nll(log_t: float) -> float:
+            return -float(np.sum(targets * log_softmax(np.exp(log_t) * held_out, axis=1)))
+
+        res = minimize_scalar(nll, bounds=(np.log(1e-3), np.log(1e3)), method="bounded")
         self.temperature_ = float(np.exp(res.x))
         log.debug("classifier: %d classes, LOO accuracy %.2f, temperature %.2f",
                   len(self.classes_), self.loo_accuracy_, self.temperature_)
@@ -123,7 +131,9 @@ class ErrorClassifier:
         p = self.probabilities(features)
         k = int(np.argmax(p))
         confidence = float(p[k])
-        label = self.classes_[k] if confidence >= self.min_confidence else UNKNOWN
+        # "Correct" needs no confidence: only an error is ever doubted (no advice then).
+        confident = confidence >= self.min_confidence or self.classes_[k] == CORRECT
+        label = self.classes_[k] if confident else UNKNOWN
         return Prediction(label, confidence, dict(zip(self.classes_, map(float, p))))
 
     # -- plain arrays for the model file ---------------------------------------------------

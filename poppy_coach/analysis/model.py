@@ -416,8 +416,13 @@ class ExerciseModel:
         if meta.get("levels") != list(LEVELS) or meta.get("pose_dim") != POSE_DIM:
             raise ModelError(source, "pose layout differs from this program's",
                              where="key 'metadata'")
-        gmm = RiemannianGMM.from_arrays({k[4:]: v for k, v in arrays.items()
-                                         if k.startswith("gmm_")}, time_pose_manifold(), source)
+        try:
+            gmm = RiemannianGMM.from_arrays({k[4:]: v for k, v in arrays.items()
+                                             if k.startswith("gmm_")}, time_pose_manifold(),
+                                            source)
+        except ModelError as e:  # name the key as it is in the file
+            raise ModelError(source, e.message, where=(e.where or "").replace(
+                "key '", "key 'gmm_")) from None
         n_steps = arrays.get("ideal_times", np.zeros(0)).shape[0]
         tangent = pose_manifold().tangent_dim
         times = get("ideal_times", (n_steps,))

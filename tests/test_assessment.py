@@ -1,0 +1,124 @@
+"""assess(): the multi-level report and its JSON, through the API and the command line."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from poppy_coach.analysis.advice import AdviceBook, default_advice
+from poppy_coach.analysis.assessment import assess
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.errors import InputError
+from poppy_coach.recordings import read_recording
+
+DATA = Path(__file__).parent / "data"
+KERAAL = DATA / "keraal"
+
+
+@pytest.fixture(scope="module")
+def model_file(tmp_path_factory):
+    correct = [read_recording(KERAAL / f"G3-CTK-C-{i}.txt.gz") for i in range(3)]
+    errors = [(read_recording(KERAAL / f"G3-CTK-E1B{b}-{i}.txt.gz"), "E1", part)
+              for b, part in ((1, "left_arm"), (2, "right_arm")) for i in (0, 1)]
+    path = tmp_path_factory.mktemp("models") / "CTK.npz"
+    ExerciseModel.fit("CTK", correct, errors, n_components=4).save(path)
+    return path
+
+
+def _check_schema(j: dict) -> None:
+    assert set(j) >= {"file", "global", "body_parts", "segments", "error"}
+    assert 0 <= j["global"] <= 100
+    assert set(j["body_parts"]) == {"left_arm", "right_arm", "spine"}
+    assert all(0 <= v <= 100 for v in j["body_parts"].values())
+    assert {s["strategy"] for s in j["segments"]} == {"transitions", "transitions_and_holds"}
+    for s in j["segments"]:
+        assert 0 <= s["start"] < s["end"] <= j["frames"] and 0 <= s["score"] <= 100
+    if j["error"] is not None:
+        assert set(j["error"]) == {"label", "body_part", "confidence", "advice"}
+        assert 0 <= j["error"]["confidence"] <= 1
+
+
+def test_assessment_of_a_recording(model_file):
+    model = ExerciseModel.load(model_file)
+    rec = read_recording(KERAAL / "G3-CTK-E1B2-0.txt.gz")
+    a = assess(model, rec)
+    j = a.to_json()
+    _check_schema(j)
+    json.dumps(j)
+    # A recording the classifier was trained on: recognised, with its advice.
+    assert j["error"]["label"] == "E1" and j["error"]["body_part"] == "right_arm"
+    assert j["error"]["advice"] == default_advice().sentence("CTK", "E1", "right_arm")
+    assert j["body_parts"]["right_arm"] < j["body_parts"]["left_arm"]
+    # Segments of the "transitions and holds" strategy follow each other over the recording.
+    both = [s for s in j["segments"] if s["strategy"] == "transitions_and_holds"]
+    assert both[0]["start"] == a.start and both[-1]["end"] == rec.n_frames
+    assert all(x["end"] >= y["start"] for x, y in zip(both[:-1], both[1:]))
+    assert {s["kind"] for s in both} == {"transition", "hold"}
+
+
+def test_a_correct_demo_outscores_an_erroneous_recording(model_file):
+    model = ExerciseModel.load(model_file)
+    good = assess(model, read_recording(KERAAL / "G3-CTK-C-1.txt.gz"))
+    bad = assess(model, read_recording(KERAAL / "G3-CTK-E1B1-0.txt.gz"))
+    assert good.global_score > bad.global_score
+    assert good.error is None
+
+
+def test_start_detection_skips_a_still_lead_in(model_file):
+    model = ExerciseModel.load(model_file)
+    rec = read_recording(KERAAL / "G3-CTK-C-1.txt.gz")
+    import numpy as np
+    from poppy_coach.analysis.skeleton import Recording
+    lead = 40
+    idx = np.concatenate([np.zeros(lead, dtype=int), np.arange(rec.n_frames)])
+    padded = Recording(np.arange(len(idx)) / 20.0, rec.positions[idx], rec.orientations[idx],
+                       rec.tracking[idx], "padded")
+    assert assess(model, padded).start >= lead - 10 > assess(model, rec).start
+
+
+def test_french_advice_and_unknown_language(model_file):
+    model = ExerciseModel.load(model_file)
+    rec = read_recording(KERAAL / "G3-CTK-E1B1-0.txt.gz")
+    assert assess(model, rec, "fr").error.advice == default_advice().sentence(
+        "CTK", "E1", "left_arm", "fr")
+    with pytest.raises(InputError):
+        assess(model, rec, "de")
+
+
+def test_advice_dictionary_is_complete_and_checked(tmp_path):
+    book = default_advice()
+    for exercise in ("CTK", "ELK", "RTK"):
+        for part in ("left_arm", "right_arm", "both_arms"):
+            assert book.sentence(exercise, "E1", part, "en")
+            assert book.sentence(exercise, "E1", part, "fr")
+    (tmp_path / "a.toml").write_text('[CTK.E1.left_arm]\nen = "Raise it."\n')
+    with pytest.raises(InputError, match="CTK.E1.left_arm"):
+        AdviceBook.load(tmp_path / "a.toml")
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "poppy_coach.cli", *map(str, args)],
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_assess_json_one_object_per_file(model_file):
+    files = [KERAAL / "G3-CTK-C-0.txt.gz", DATA / "kimore" / "JointPosition021214_110744.csv.gz"]
+    done = _cli("assess", model_file, *files, "--json")
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 2
+    for line, path in zip(lines, files):
+        j = json.loads(line)
+        assert j["file"] == str(path)
+        _check_schema(j)
+
+
+def test_cli_assess_readable_report_and_bad_model(model_file, tmp_path):
+    done = _cli("assess", model_file, KERAAL / "G3-CTK-E1B1-0.txt.gz")
+    assert done.returncode == 0 and "left arm" in done.stdout and "transitions" in done.stdout
+    (tmp_path / "x.npz").write_text("not a model")
+    done = _cli("assess", tmp_path / "x.npz", KERAAL / "G3-CTK-C-0.txt.gz")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert str(tmp_path / "x.npz") in done.stderr

@@ -1,0 +1,189 @@
+"""ExerciseModel: fit on small real recordings, file round-trip and validation, and what
+must hold on the real KERAAL data (leave-one-out separation, body part at fault)."""
+
+import io
+import json
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from poppy_coach.analysis.evaluation import evaluate_exercise
+from poppy_coach.analysis.model import LEVELS, MODEL_VERSION, ExerciseModel
+from poppy_coach.errors import ModelError
+from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.recordings import read_recording
+
+DATA = Path(__file__).parent / "data" / "keraal"
+
+
+@pytest.fixture(scope="module")
+def small():
+    """CTK model from the copies in tests/data: 3 correct, 4 erroneous recordings."""
+    correct = [read_recording(DATA / f"G3-CTK-C-{i}.txt.gz") for i in range(3)]
+    errors = [(read_recording(DATA / f"G3-CTK-E1B{b}-{i}.txt.gz"), "E1", part)
+              for b, part in ((1, "left_arm"), (2, "right_arm")) for i in (0, 1)]
+    return ExerciseModel.fit_report("CTK", correct, errors, n_components=4), correct, errors
+
+
+def test_public_attributes(small):
+    (model, report), correct, _ = small
+    m = len(model.ideal_times)
+    assert model.exercise == "CTK"
+    assert model.ideal_means.shape == (m, 77) and model.ideal_covariances.shape == (m, 66, 66)
+    assert np.all(np.diff(model.ideal_times) > 0)
+    assert np.allclose(model.ideal_covariances, np.swapaxes(model.ideal_covariances, 1, 2))
+    assert np.all(np.linalg.eigvalsh(model.ideal_covariances) > 0)
+    assert model.gmm.n_components_ == 4
+    assert model.calibration.loo_scores.shape == (3, len(LEVELS))
+    assert len(model.calibration.loo_frames) == sum(len(s.times) for s in report.loo)
+    assert model.classifier.classes_ == ["E1:left_arm", "E1:right_arm", "correct"]
+    assert set(model.segments) == {"transitions", "transitions_and_holds"}
+
+
+def test_held_out_demos_score_lower_than_in_sample(small):
+    (model, _), _, _ = small
+    cal = model.calibration
+    assert (cal.train_scores[:, 0] > cal.loo_scores[:, 0]).all()
+
+
+def test_calibration_maps_the_experts_median_to_100_percent(small):
+    (model, _), _, _ = small
+    cal = model.calibration
+    frames = cal.loo_frames[:, 0]
+    assert cal.frame_percent("global", np.median(frames) + 1e-9) == pytest.approx(100.0, abs=0.5)
+    assert cal.frame_percent("global", frames.min() - 1) == 0.0
+    p = cal.frame_percent("global", np.sort(frames))
+    assert (np.diff(p) >= 0).all()
+
+
+def test_save_load_round_trip(small, tmp_path):
+    (model, _), correct, errors = small
+    path = tmp_path / "CTK.npz"
+    model.save(path)
+    back = ExerciseModel.load(path, exercise="CTK")
+    for name in ("ideal_times", "ideal_means", "ideal_covariances"):
+        assert np.array_equal(getattr(back, name), getattr(model, name))
+    assert back.segments == model.segments
+    for rec, *_ in errors:
+        _, a = model.score(rec)
+        _, b = back.score(rec)
+        assert np.allclose(a.frame_scores, b.frame_scores)
+        assert model.classifier.predict(model.classifier_features(rec)) == \
+            back.classifier.predict(back.classifier_features(rec))
+
+
+def _rewrite(path, out, change):
+    with np.load(path, allow_pickle=False) as z:
+        arrays = {k: z[k] for k in z.files}
+    change(arrays)
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    out.write_bytes(buffer.getvalue())
+    return out
+
+
+def _meta(arrays, **changes):
+    meta = json.loads(arrays["metadata"].tobytes())
+    meta.update(changes)
+    arrays["metadata"] = np.frombuffer(json.dumps(meta).encode(), dtype=np.uint8)
+
+
+@pytest.mark.parametrize("case,message", [
+    ("version", "version"), ("format", "not a poppy-coach-exercise-model"),
+    ("exercise", "exercise 'ELK'"), ("shape", "ideal_means"), ("missing", "ideal_covariances"),
+    ("nan", "ideal_times"), ("gmm", "gmm_means")])
+def test_foreign_or_corrupt_files_fail_clearly(small, tmp_path, case, message):
+    (model, _), _, _ = small
+    good = tmp_path / "good.npz"
+    model.save(good)
+    changes = {
+        "version": lambda a: _meta(a, version=MODEL_VERSION + 1),
+        "format": lambda a: _meta(a, format="something-else"),
+        "exercise": lambda a: _meta(a, exercise="ELK"),
+        "shape": lambda a: a.update(ideal_means=a["ideal_means"][:, :70]),
+        "missing": lambda a: a.pop("ideal_covariances"),
+        "nan": lambda a: a["ideal_times"].__setitem__(3, np.nan),
+        "gmm": lambda a: a.pop("gmm_means"),
+    }
+    bad = _rewrite(good, tmp_path / "bad.npz", changes[case])
+    with pytest.raises(ModelError, match=message) as e:
+        ExerciseModel.load(bad, exercise="CTK")
+    assert str(bad) in str(e.value)
+
+
+def test_not_a_model_file(tmp_path):
+    for name, data in (("text.npz", b"hello"), ("empty.npz", b"")):
+        (tmp_path / name).write_bytes(data)
+        with pytest.raises(ModelError, match="not"):
+            ExerciseModel.load(tmp_path / name)
+    truncated = tmp_path / "truncated.npz"
+    with zipfile.ZipFile(truncated, "w") as z:
+        z.writestr("x.npy", b"\x93NUMPY broken")
+    with pytest.raises(ModelError):
+        ExerciseModel.load(truncated)
+    with pytest.raises(ModelError, match="no such file"):
+        ExerciseModel.load(tmp_path / "absent.npz")
+
+
+def test_model_file_holds_no_pickle(small, tmp_path):
+    (model, _), _, _ = small
+    model.save(tmp_path / "m.npz")
+    with np.load(tmp_path / "m.npz", allow_pickle=False) as z:
+        assert all(z[k].dtype != object for k in z.files)
+
+
+# -- what must hold on the real data ---------------------------------------------------------
+
+
+def _keraal():
+    index = SHARED_DATA_DIR / "keraal" / "index.csv"
+    if not index.is_file():
+        pytest.skip(f"real KERAAL recordings not found ({index})")
+    import csv
+    rows = list(csv.DictReader(open(index)))
+    return index.parent, rows
+
+
+@pytest.fixture(scope="module", params=["CTK", "ELK", "RTK"])
+def evaluated(request):
+    root, rows = _keraal()
+    rows = [r for r in rows if r["exercise"] == request.param]
+    correct = [(r["file"], read_recording(root / r["file"])) for r in rows if r["label"] == "correct"]
+    errors = [(r["file"], read_recording(root / r["file"]), r["error"], r["body_part"])
+              for r in rows if r["label"] == "error"]
+    return evaluate_exercise(request.param, correct, errors)
+
+
+def test_every_correct_recording_scores_above_every_erroneous_one(evaluated):
+    correct = [r.global_score for r in evaluated.correct]
+    erroneous = [r.global_score for r in evaluated.erroneous]
+    assert len(correct) == 3 and len(erroneous) >= 8
+    assert min(correct) > max(erroneous), (evaluated.exercise, correct, erroneous)
+    assert evaluated.separated  # also fold by fold
+    assert evaluated.auc == 1.0
+
+
+def test_body_part_at_fault_has_the_lowest_arm_score_in_most_cases(evaluated):
+    hits, cases = evaluated.body_part_hits
+    assert cases == 6
+    assert hits > cases / 2, (evaluated.exercise, hits, cases)
+
+
+def test_classifier_confidence_and_unknown():
+    from poppy_coach.analysis.classifier import UNKNOWN, ErrorClassifier
+
+    rng = np.random.default_rng(0)
+    centres = {"E1:left_arm": [3, 0, 0], "E1:right_arm": [0, 3, 0], "correct": [0, 0, 0]}
+    x = np.concatenate([rng.normal(c, 0.3, (6, 3)) for c in centres.values()])
+    y = [label for label in centres for _ in range(6)]
+    clf = ErrorClassifier(min_confidence=0.6).fit(x, y)
+    assert clf.loo_accuracy_ == 1.0
+    p = clf.predict(np.array([3.2, 0.1, 0.0]))
+    assert p.label == "E1:left_arm" and p.confidence > 0.6 and p.is_error
+    between = clf.predict(np.array([2.0, 2.0, 0.0]))  # as much one arm as the other
+    assert between.label == UNKNOWN and between.confidence < 0.6
+    arrays, meta = clf.to_arrays()
+    back = ErrorClassifier.from_arrays(arrays, json.loads(json.dumps(meta)))
+    assert np.allclose(back.probabilities(x), clf.probabilities(x))
