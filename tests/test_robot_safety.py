@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import subprocess
 import sys
+import threading
 import time
 from types import SimpleNamespace
 
@@ -68,7 +69,26 @@ def test_warning_once_from_52_without_stopping(watched):
     handle = MovePlayer(robot).play(long_move(1.0))
     heat(robot, "l_elbow_y", 53)
     assert handle.wait(3) and not handle.stopped
+    assert wait_for(lambda: warnings)
+    time.sleep(0.1)
     assert warnings == [("l_elbow_y", 53.0)] and not stops
+
+
+def test_a_slow_warning_callback_does_not_delay_the_safety_stop(watched):
+    robot, warnings, stops = watched
+    speaking = threading.Event()
+    release = threading.Event()
+    robot.safety.on_warning = lambda m, t: (speaking.set(), release.wait(10))
+    try:
+        handle = MovePlayer(robot).play(long_move())
+        heat(robot, "l_elbow_y", 53)
+        assert speaking.wait(2)  # the warning is being "spoken" and will not return...
+        heat(robot, "r_shoulder_x", 57)
+        assert handle.wait(3) and handle.stopped  # ...yet the overheating stop happens
+        assert wait_for(lambda: all(robot.compliant().values()))  # after the safe posture
+        assert wait_for(lambda: stops) and "overheating" in stops[0]
+    finally:
+        release.set()
 
 
 def test_implausible_readings_are_bus_glitches(watched, caplog):
@@ -116,6 +136,8 @@ def test_motor_errors_reported_by_pypot_stop_the_robot_once(watched):
     handler.handle_overload_error("packet")  # pypot repeats it at every sync cycle
     handler.handle_timeout("timeout")  # communication errors are only logged
     assert handle.wait(2) and handle.stopped
+    assert wait_for(lambda: stops)
+    time.sleep(0.1)
     assert len(stops) == 1 and "overload" in stops[0]
 
 
@@ -185,6 +207,7 @@ def test_a_new_monitor_replaces_the_one_started_with_the_robot(watched):
     mine = []
     SafetyMonitor(robot, on_stop=mine.append, period=0.02).start()
     robot.fault("test fault")
+    assert wait_for(lambda: mine)
     assert mine == ["test fault"] and stops == []
 
 
@@ -196,4 +219,6 @@ def test_a_bus_that_stops_answering_is_lost(watched):
     assert not stops
     for _ in range(30):  # a lost bus fails every cycle
         handler.handle_timeout(SimpleNamespace(ids=[41]))
+    assert wait_for(lambda: stops)
+    time.sleep(0.1)
     assert len(stops) == 1 and "does not answer" in stops[0]

@@ -14,6 +14,7 @@ motor errors to :meth:`Robot.fault`, and the monitor reports a dead sync thread 
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from collections.abc import Callable
@@ -31,6 +32,9 @@ class SafetyMonitor:
     """Watches the robot from its own thread (``start()``; :func:`open_robot` starts one).
 
     Creating a monitor for a robot replaces the robot's current one (``robot.safety``).
+
+    Callbacks run in order on the monitor's own callback thread (they may block, e.g. to
+    speak).
 
     :param on_warning: ``on_warning(motor, temperature)``, once per motor each time it
         reaches ``warn_at`` (for a spoken warning); re-armed below ``warn_at - 2``.
@@ -57,6 +61,9 @@ class SafetyMonitor:
         self._bus_lost = False
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
+        self._callbacks: queue.Queue[tuple[Callable, tuple] | None] = queue.Queue()
+        self._callbacks_lock = threading.Lock()
+        self._callbacks_thread: threading.Thread | None = None
         if robot.safety is not None:  # one monitor per robot: this one replaces it
             robot.safety.stop()
         robot.add_fault_listener(self._report_stop)
@@ -74,6 +81,7 @@ class SafetyMonitor:
         self.robot.remove_fault_listener(self._report_stop)
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(5.0)
+        self._callbacks.put(None)  # the callback thread ends after the pending ones
 
     def _run(self) -> None:
         while not self._stop.wait(self.period):
@@ -126,14 +134,25 @@ class SafetyMonitor:
     def _report_stop(self, reason: str) -> None:
         self._call(self.on_stop, reason)
 
-    @staticmethod
-    def _call(callback: Callable | None, *args: object) -> None:
+    def _call(self, callback: Callable | None, *args: object) -> None:
+        """Run the callback on the monitor's callback thread: speaking a warning must not
+        delay the next temperature check, nor block pypot's sync thread that saw a fault."""
         if callback is None:
             return
-        try:
-            callback(*args)
-        except Exception:
-            log.exception("safety callback failed")
+        with self._callbacks_lock:
+            if self._callbacks_thread is None:
+                self._callbacks_thread = threading.Thread(
+                    target=self._run_callbacks, name="safety-callbacks", daemon=True)
+                self._callbacks_thread.start()
+        self._callbacks.put((callback, args))
+
+    def _run_callbacks(self) -> None:
+        while (item := self._callbacks.get()) is not None:
+            callback, args = item
+            try:
+                callback(*args)
+            except Exception:
+                log.exception("safety callback failed")
 
 
 def _motor_error(kind: str) -> Callable[["FaultReportingHandler", object], None]:
