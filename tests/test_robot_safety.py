@@ -86,6 +86,7 @@ def test_a_slow_warning_callback_does_not_delay_the_safety_stop(watched):
         heat(robot, "r_shoulder_x", 57)
         assert handle.wait(3) and handle.stopped  # ...yet the overheating stop happens
         assert wait_for(lambda: all(robot.compliant().values()))  # after the safe posture
+        release.set()  # callbacks come in order: on_stop once the warning has been said
         assert wait_for(lambda: stops) and "overheating" in stops[0]
     finally:
         release.set()
