@@ -151,6 +151,14 @@ def test_vectorised_over_leading_axes():
     np.testing.assert_allclose(v[3, 4], M.log(x[3, 4], base))
     assert M.exp(v, base).shape == x.shape
     assert M.dist(x, x[:, :1]).shape == (5, 7)
+    # Every point at every base, the fast path of the GMM.
+    bases = M.project(rng.normal(size=(4, M.ambient_dim)))
+    pts = x.reshape(-1, M.ambient_dim)
+    np.testing.assert_allclose(M.log_outer(pts, bases), M.log(pts[None], bases[:, None]), atol=1e-15)
+    for m in (ProductManifold([Euclidean(2)]), ProductManifold([Sphere3()])):
+        p, b = m.project(rng.normal(size=(6, m.ambient_dim))), m.project(rng.normal(size=(3, m.ambient_dim)))
+        np.testing.assert_allclose(m.log_outer(p, b), m.log(p[None], b[:, None]), atol=1e-15)
+        assert m.dist(m.karcher_mean(p[:1]), p[0]) < 1e-12
 
 
 @settings(max_examples=50, deadline=None)

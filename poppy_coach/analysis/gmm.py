@@ -103,8 +103,12 @@ class RiemannianGMM:
         best = None
         self.bic_by_n_components_: dict[int, float] = {}
         for k in candidates:
-            with single_thread_blas():
-                fit = self._fit_k(X, manifold, k)
+            try:
+                with single_thread_blas():
+                    fit = self._fit_k(X, manifold, k)
+            except np.linalg.LinAlgError:
+                raise ValueError(f"EM with K={k}: a covariance is not positive definite; "
+                                 f"increase reg_covar (now {self.reg_covar})") from None
             bic = -2.0 * fit["log_likelihood_history"][-1] + n_parameters(k, manifold.tangent_dim) * np.log(n)
             self.bic_by_n_components_[k] = float(bic)
             log.debug("K=%d: log-likelihood %.1f after %d iterations, BIC %.1f",
@@ -159,60 +163,75 @@ class RiemannianGMM:
         trace = np.einsum("kai,kab,kbi->k", prec_chol, scatter, prec_chol)
         return -0.5 * (log_det + trace)
 
-    def _m_step(self, X, manifold, resp, old=None):
-        """Weights, weighted Karcher means, covariances from the tangents at the final means.
-
-        ``old`` = (means, tangents, covariances, precision factors) of the previous step.
-        Generalised EM: the Karcher mean only approximately maximises the expected
-        log-likelihood on curved factors when Sigma is very anisotropic, and S + reg I is
-        not its exact maximiser either; so each component takes the best of (Karcher mean,
-        S + reg I), (previous mean, S + reg I) and its previous parameters. The expected
-        log-likelihood then never decreases, hence neither does the log-likelihood."""
+    def _m_step(self, X, manifold, resp, old_means=None) -> tuple:
+        """Plain M step: weights N_k/N, weighted Karcher means (warm-started at the previous
+        means), Sigma = S + reg I from the tangents at the final means.
+        Returns (weights, means, cov, prec_chol, tangents, scatter)."""
         nk = resp.sum(0) + 10 * np.finfo(float).eps
-        eye = self.reg_covar * np.eye(manifold.tangent_dim)
-        means, tangents = manifold.karcher_means(X, resp.T, init=None if old is None else old[0])
+        means, tangents = manifold.karcher_means(X, resp.T, init=old_means)
         scatter = self._scatter(tangents, resp, nk)
-        cov = scatter + eye
-        prec_chol = _precision_cholesky(cov)
-        if old is not None:
-            old_means, old_tangents, old_cov, old_prec = old
-            q = self._expected_log_lik(scatter, prec_chol)
-            scatter_o = self._scatter(old_tangents, resp, nk)
-            cov_o = scatter_o + eye
-            prec_o = _precision_cholesky(cov_o)
-            q_o = self._expected_log_lik(scatter_o, prec_o)
-            q_prev = self._expected_log_lik(scatter_o, old_prec)
-            at_old = np.maximum(q_o, q_prev) > q
-            means[at_old], tangents[at_old] = old_means[at_old], old_tangents[at_old]
-            unchanged = at_old & (q_prev >= q_o)
-            refit = at_old & ~unchanged
-            cov[refit], prec_chol[refit] = cov_o[refit], prec_o[refit]
-            cov[unchanged], prec_chol[unchanged] = old_cov[unchanged], old_prec[unchanged]
-        return nk / len(X), means, cov, prec_chol, tangents
+        cov = scatter + self.reg_covar * np.eye(manifold.tangent_dim)
+        return nk / len(X), means, cov, _precision_cholesky(cov), tangents, scatter
+
+    def _safe_m_step(self, resp, plain: tuple, old: tuple) -> tuple:
+        """Generalised-EM M step, used when the plain one lowered the log-likelihood.
+
+        On curved factors the Karcher mean only approximately maximises the expected
+        log-likelihood when Sigma is very anisotropic, and S + reg I is not its exact
+        maximiser either. Each component takes the best, by its expected complete-data
+        log-likelihood under the new responsibilities, of (Karcher mean, S + reg I),
+        (previous mean, S + reg I) and its previous parameters; the expected log-likelihood
+        cannot decrease, hence neither can the log-likelihood."""
+        weights, means, cov, prec_chol, tangents, scatter = (a.copy() for a in plain)
+        old_means, old_tangents, old_cov, old_prec = old
+        nk = resp.sum(0) + 10 * np.finfo(float).eps
+        q = self._expected_log_lik(scatter, prec_chol)
+        scatter_o = self._scatter(old_tangents, resp, nk)
+        cov_o = scatter_o + self.reg_covar * np.eye(scatter.shape[-1])
+        prec_o = _precision_cholesky(cov_o)
+        q_o = self._expected_log_lik(scatter_o, prec_o)
+        q_prev = self._expected_log_lik(scatter_o, old_prec)
+        at_old = np.maximum(q_o, q_prev) > q
+        means[at_old], tangents[at_old] = old_means[at_old], old_tangents[at_old]
+        unchanged = at_old & (q_prev >= q_o)
+        refit = at_old & ~unchanged
+        cov[refit], prec_chol[refit] = cov_o[refit], prec_o[refit]
+        cov[unchanged], prec_chol[unchanged] = old_cov[unchanged], old_prec[unchanged]
+        return weights, means, cov, prec_chol, tangents, scatter
 
     def _fit_k(self, X: np.ndarray, manifold: ProductManifold, k: int) -> dict:
         labels = self._initial_labels(X, manifold, k)
         resp = np.zeros((len(X), k))
         resp[np.arange(len(X)), labels] = 1.0
-        weights, means, cov, prec_chol, tangents = self._m_step(X, manifold, resp)
-        history: list[float] = []
+
+        def e_step(params):
+            weights, _, _, prec_chol, tangents, _ = params
+            log_prob = _log_gaussian(tangents, prec_chol) + np.log(weights)
+            log_norm = logsumexp(log_prob, axis=1)
+            return log_prob - log_norm[:, None], float(log_norm.sum())
+
+        params = self._m_step(X, manifold, resp)
+        log_resp, ll = e_step(params)
+        history = [ll]
         converged = False
         n_iter = 0
         for n_iter in range(1, self.max_iter + 1):
-            log_prob = _log_gaussian(tangents, prec_chol) + np.log(weights)
-            log_norm = logsumexp(log_prob, axis=1)
-            history.append(float(log_norm.sum()))
+            resp = np.exp(log_resp)
+            new = self._m_step(X, manifold, resp, params[1])
+            new_log_resp, new_ll = e_step(new)
+            if new_ll < ll:
+                new = self._safe_m_step(resp, new, (params[1], params[4], params[2], params[3]))
+                new_log_resp, new_ll = e_step(new)
+            params, log_resp = new, new_log_resp
+            history.append(new_ll)
             # Stop when the mean log-likelihood per point changes by less than tol.
-            if len(history) > 1 and abs(history[-1] - history[-2]) < self.tol * len(X):
+            if abs(new_ll - ll) < self.tol * len(X):
                 converged = True
                 break
-            if n_iter == self.max_iter:
-                break
-            resp = np.exp(log_prob - log_norm[:, None])
-            weights, means, cov, prec_chol, tangents = self._m_step(
-                X, manifold, resp, (means, tangents, cov, prec_chol))
+            ll = new_ll
         if not converged:
             log.warning("EM with K=%d did not converge in %d iterations", k, self.max_iter)
+        weights, means, cov = params[:3]
         return {"weights": weights, "means": means, "covariances": cov,
                 "log_likelihood_history": history, "n_iter": n_iter, "converged": converged}
 
@@ -237,7 +256,7 @@ class RiemannianGMM:
                              f"{sub.ambient_dim} (the chosen factors) columns, got {X.shape[-1]}")
         lead = X.shape[:-1]
         X = X.reshape(-1, sub.ambient_dim)
-        tangents = sub.log(X[None, :, :], means[:, None, :])
+        tangents = sub.log_outer(X, means)
         with single_thread_blas():
             out = _log_gaussian(tangents, prec_chol) + np.log(self.weights_)
         return out.reshape(lead + (self.n_components_,))

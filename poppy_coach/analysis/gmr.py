@@ -102,7 +102,7 @@ def _gmr_block(gmm, out_sub, t, input_factor, in_sub, mu_in, mu_out, gain, cond_
     rows = np.arange(len(t))
     x = out_sub.exp(offset[rows, best], mu_out[best])
     for _ in range(max_iter):
-        pred = out_sub.log(mu_out[None], x[:, None]) + out_sub.transport(offset, mu_out[None], x[:, None])
+        pred = out_sub.log_outer(mu_out, x) + out_sub.transport(offset, mu_out[None], x[:, None])
         step = np.einsum("mk,mkd->md", h, pred)
         if np.max(np.linalg.norm(step, axis=-1)) < tol:
             break
