@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 EXTRAS := robot,link,button,report,dev
 
-.PHONY: demo test install benchmark clean
+.PHONY: demo test install benchmark clean models evaluate
 
 $(BIN)/poppy-coach: setup.py
 	$(PYTHON) -m venv $(VENV)
@@ -23,6 +23,15 @@ test: install
 
 benchmark: install
 	$(BIN)/poppy-coach benchmark
+
+# The shipped exercise models (models/CTK.npz, ELK.npz, RTK.npz) and the Table I of
+# docs/analysis.md, from the KERAAL recordings (POPPY_COACH_SHARED overrides their place).
+KERAAL ?= $(or $(POPPY_COACH_SHARED),../shared/data)/keraal
+models: install
+	$(BIN)/poppy-coach learn --index $(KERAAL)/index.csv --models-dir models
+
+evaluate: install
+	$(BIN)/poppy-coach evaluate --index $(KERAAL)/index.csv --out docs/table1.md
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from poppy_coach.analysis.classifier import CORRECT, ErrorClassifier
+from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import LEVELS, Calibration, ExerciseModel
 from poppy_coach.analysis.skeleton import Recording
@@ -76,10 +76,19 @@ class ExerciseResult:
         return hits, len(cases)
 
     @property
+    def wrong_advice(self) -> int:
+        """Recordings given a confident error label that is not theirs (wrong advice)."""
+        return sum(r.predicted not in (CORRECT, UNKNOWN, t)
+                   for r, t in zip(self.rows, self._truth))
+
+    @property
+    def _truth(self) -> list[str]:
+        return [CORRECT if r.label == "correct" else f"{r.error}:{r.body_part}"
+                for r in self.rows]
+
+    @property
     def classifier_accuracy(self) -> float:
-        truth = [CORRECT if r.label == "correct" else f"{r.error}:{r.body_part}"
-                 for r in self.rows]
-        return float(np.mean([p.predicted == t for p, t in zip(self.rows, truth)]))
+        return float(np.mean([r.predicted == t for r, t in zip(self.rows, self._truth)]))
 
 
 def _percent(calibration: Calibration, frame_scores: np.ndarray) -> dict[str, float]:
@@ -138,7 +147,8 @@ def _summary(result: ExerciseResult) -> str:
     hits, cases = result.body_part_hits
     return (f"detection AUC {result.auc:.2f}; correct above every error: "
             f"{'yes' if result.separated else 'no'}; faulty arm lowest: {hits}/{cases}; "
-            f"error label (held out): {result.classifier_accuracy:.0%}")
+            f"error label (held out): {result.classifier_accuracy:.0%} right, "
+            f"{result.wrong_advice} confidently wrong")
 
 
 def to_markdown(results: list[ExerciseResult]) -> str:
