@@ -8,6 +8,7 @@ Times are the frames' capture times, from 0 at the first frame recorded.
 from __future__ import annotations
 
 import logging
+import queue
 import threading
 import time
 from dataclasses import dataclass
@@ -41,41 +42,71 @@ def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
     if out.exists():
         raise InputError(out, "already exists, not overwritten")
     stop = stop or threading.Event()
-    lock = threading.Lock()
-    state: dict = {"writer": None, "t0": None, "last": None, "first_wall": None}
+    # fsync takes milliseconds (tens on an SD card): a writer thread does it, so that the
+    # receiver's ring never overflows while recording.
+    state = {"first": None, "accepting": True, "frames": 0}
 
     def on_frame(frame: SkeletonFrame) -> None:
-        with lock:
-            if stop.is_set():
-                return
-            if state["writer"] is None:
-                state["writer"] = RecordingWriter(out, source=receiver.key,
-                                                  meta={"body_id": frame.body_id})
-                state["t0"], state["first_wall"] = frame.capture_time, time.monotonic()
-            t = frame.capture_time - state["t0"]
-            if state["last"] is not None and t <= state["last"]:
-                log.warning("record: frame %d does not advance in time, skipped", frame.seq)
-                return
-            state["writer"].add(t, frame.positions, frame.orientations, frame.tracking)
-            state["last"] = t
-            if duration is not None and time.monotonic() - state["first_wall"] >= duration:
-                stop.set()
+        if not state["accepting"]:
+            return
+        now = time.monotonic()
+        state["first"] = state["first"] or now
+        if duration is not None and now - state["first"] >= duration:
+            state["accepting"] = False
+            stop.set()
+            return
+        state["frames"] += 1
+        writer.pending.put(frame)
 
     def on_host_lost() -> None:
-        if until_host_leaves and state["writer"] is not None:
+        if until_host_leaves and state["frames"]:
             stop.set()
 
     receiver = Receiver(link, on_frame, on_host_lost=on_host_lost, settings=settings)
+    writer = _Writer(out, receiver.key)
+    writer.start()
     try:
         with receiver:
             log.info("record: waiting for frames on %s", receiver.key)
             stop.wait()
+            if state["frames"]:
+                time.sleep(DRAIN)
     finally:  # Ctrl-C included: what was recorded stays a valid file
-        stop.set()
-        with lock:
-            writer = state["writer"]
+        writer.pending.put(None)
+        writer.join()
+    log.info("record: %d frames written to %s", writer.frames, out)
+    return RecordResult(out, writer.frames, receiver.stats)
+
+
+DRAIN = 0.2  # s for the frames already in the ring when the host left
+
+
+class _Writer(threading.Thread):
+    """Appends queued frames to the recording; None ends it."""
+
+    def __init__(self, out: Path, source: str):
+        super().__init__(name="link-record")
+        self.out, self.source = out, source
+        self.pending: queue.Queue[SkeletonFrame | None] = queue.Queue()
+        self.frames = 0
+
+    def run(self) -> None:
+        writer = None
+        t0 = last = None
+        try:
+            while (frame := self.pending.get()) is not None:
+                if writer is None:
+                    writer = RecordingWriter(self.out, source=self.source,
+                                             meta={"body_id": frame.body_id})
+                    t0 = frame.capture_time
+                t = frame.capture_time - t0
+                if last is not None and t <= last:
+                    log.warning("record: frame %d does not advance in time, skipped",
+                                frame.seq)
+                    continue
+                writer.add(t, frame.positions, frame.orientations, frame.tracking)
+                last = t
+                self.frames += 1
+        finally:
             if writer is not None:
                 writer.close()
-    frames = writer.frames if writer is not None else 0
-    log.info("record: %d frames written to %s", frames, out)
-    return RecordResult(out, frames, receiver.stats)
