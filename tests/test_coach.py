@@ -304,6 +304,8 @@ def test_whole_programme_praise_advice_summary_and_records():
     rig = Rig()
     rig.to_watching()
     rig.repetition(92.0)
+    assert rig.voice.said[-1] == "praise"
+    rig.coach.tick()  # the voice is silent: encouragement between the repetitions
     assert rig.voice.said[-2:] == ["praise", "encourage"]
     rig.repetition(55.0, LEFT_LOW, recognised_live=True)
     # advice spoken once, as soon as it was recognised, not again at the end
@@ -343,12 +345,32 @@ def test_advice_at_the_end_of_the_repetition_when_not_recognised_live():
     assert rig.records_of("repetition")[0]["advice_given"] == RIGHT_LOW["advice"]
 
 
-def test_encouragement_waits_for_silence():
+def test_encouragement_after_praise_waits_for_silence_and_not_for_the_next_repetition():
+    rig = Rig()
+    rig.to_watching()
+    rig.voice.is_busy = True
+    rig.repetition(90.0)
+    rig.coach.tick()
+    assert rig.voice.said[-1] == "praise"
+    rig.voice.is_busy = False
+    rig.coach.tick()
+    assert rig.voice.said[-1] == "encourage"
+    rig.coach.tick()
+    assert rig.voice.said.count("encourage") == 1
+    rig.voice.is_busy = True
+    rig.repetition(90.0)
+    rig.frame([RepetitionStarted(rig.clock.now, 2)])  # the patient goes on at once
+    rig.voice.is_busy = False
+    rig.coach.tick()
+    assert rig.voice.said.count("encourage") == 1
+
+
+def test_a_middling_repetition_is_encouraged_at_once():
     rig = Rig()
     rig.to_watching()
     rig.voice.is_busy = True
     rig.repetition(60.0)
-    assert "encourage" not in rig.voice.said
+    assert rig.voice.said[-1] == "encourage"
 
 
 def test_very_low_score_replays_the_demonstration():

@@ -230,6 +230,7 @@ class _ExerciseProgress:
     error_key: tuple[str, str] | None = None
     error_streak: int = 0
     advised_this_repetition: bool = False
+    encourage_left: int | None = None  # encouragement to say once the voice is silent
     repetition_started_wall: float | None = None
 
 
@@ -303,6 +304,9 @@ class Coach:
                 self._pause("patient_left")
             elif now - self._last_progress > s.no_repetition_timeout_s:
                 self._end("timeout")
+            elif self._progress.encourage_left is not None and not self.voice.busy():
+                self.voice.say_phrase("encourage", left=self._progress.encourage_left)
+                self._progress.encourage_left = None
         elif self.state is State.PAUSED and now - self._paused_since > s.patient_absent_timeout:
             self._end("timeout")
 
@@ -436,6 +440,7 @@ class Coach:
         p = self._progress
         if kind == "RepetitionStarted":
             p.advised_this_repetition = False
+            p.encourage_left = None
             p.repetition_started_wall = time.time()
             self._last_progress = self.clock()
         elif kind == "ErrorRecognised":
@@ -469,6 +474,7 @@ class Coach:
             "started_at": p.repetition_started_wall, "ended_at": time.time(),
             "global_score": score, "body_parts": dict(event.body_parts),
             "segments": list(event.segments), "error": error,
+            "occluded": dict(getattr(event, "occluded", {})),
             "feedback": feedback.value,
             "advice_given": advice if (feedback is Feedback.ADVICE
                                        or p.advised_this_repetition) else None,
@@ -494,11 +500,15 @@ class Coach:
             self.voice.say_phrase("replay_demo")
             self._assessor.reset()
             self._start_demo()
-        elif not self.voice.busy():
-            # Encouragement only into silence, so that feedback never queues up behind it.
+        elif feedback is Feedback.ENCOURAGE:
             self.voice.say_phrase("encourage", left=left)
+        else:
+            # After praise or advice, encouragement too, but only into silence and before
+            # the next repetition starts: it never queues up nor talks over the movement.
+            p.encourage_left = left
 
     def _pause(self, reason: str) -> None:
+        self._progress.encourage_left = None
         self._paused_since = self.clock()
         self._pause_reason = reason
         self._assessor.reset()  # the repetition in progress is lost, not half-scored
