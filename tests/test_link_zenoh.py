@@ -87,7 +87,8 @@ def _run_host(port: int, source, **kwargs) -> tuple[Host, threading.Thread, obje
 
 def test_frames_arrive_in_order_and_equal(recording, port):
     events = Events()
-    with events.receiver(loopback_link(port, listen=True)) as receiver:
+    # a ring as long as the recording: a busy test machine must not drop frames here
+    with events.receiver(loopback_link(port, listen=True), ring_size=256) as receiver:
         host, thread, session = _run_host(port, RecordingSource([recording]), speed=10.0)
         thread.join(WAIT * 3)
         session.close()  # the host leaves: its token goes with its session
@@ -103,6 +104,32 @@ def test_frames_arrive_in_order_and_equal(recording, port):
         np.testing.assert_array_equal(f.positions, p.astype(np.float32))
         np.testing.assert_array_equal(f.orientations, q.astype(np.float32))
         np.testing.assert_array_equal(f.tracking, s)
+
+
+def test_a_slow_consumer_loses_old_frames_instead_of_lagging(recording, port):
+    ages = []
+
+    def slow(frame: SkeletonFrame) -> None:
+        ages.append(frame.receive_time - frame.send_time)
+        time.sleep(0.02)  # 50 frames per second at most, the host sends 200
+
+    lost = threading.Event()
+    receiver = Receiver(loopback_link(port, listen=True), slow, on_host_lost=lost.set)
+    with receiver:
+        source = RecordingSource([recording, recording])
+        host, thread, session = _run_host(port, source, speed=10.0)
+        thread.join(WAIT * 3)
+        session.close()
+        assert lost.wait(WAIT)
+        time.sleep(0.2)  # the last frames still in the ring
+        stats = receiver.stats
+    published = host.stats.published
+    assert published == 2 * recording.n_frames
+    assert stats.lost > published / 2  # most frames were never taken off the ring
+    assert stats.received + stats.lost == published  # every frame delivered or counted
+    print(f"slow consumer: {stats.delivered} of {published} delivered, max age "
+          f"{max(ages) * 1000:.0f} ms")
+    assert max(ages) < 1.0  # a FIFO would lag by seconds by the end
 
 
 def _body(body_id: int, tracked: int = N_JOINTS, z: float = 2.0) -> Body:
