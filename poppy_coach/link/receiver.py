@@ -172,6 +172,13 @@ class Receiver:
         return self._stats.copy()
 
     @property
+    def session(self) -> zenoh.Session | None:
+        """The receiver's zenoh session, open between start() and close(): other parts of
+        the process may declare on it (one session listens on link.listen once); close()
+        closes it with everything declared on it."""
+        return self._session
+
+    @property
     def host_alive(self) -> bool:
         with self._hosts_lock:
             return bool(self._hosts)
