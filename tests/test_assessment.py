@@ -122,3 +122,18 @@ def test_cli_assess_readable_report_and_bad_model(model_file, tmp_path):
     done = _cli("assess", tmp_path / "x.npz", KERAAL / "G3-CTK-C-0.txt.gz")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert str(tmp_path / "x.npz") in done.stderr
+
+
+def test_cli_learn_from_files_then_assess(tmp_path):
+    out = tmp_path / "CTK.npz"
+    done = _cli("learn", "--exercise", "CTK", "--components", "3",
+                "--correct", *[KERAAL / f"G3-CTK-C-{i}.txt.gz" for i in range(3)],
+                "--error", KERAAL / "G3-CTK-E1B1-0.txt.gz", "E1", "left_arm",
+                "--error", KERAAL / "G3-CTK-E1B2-0.txt.gz", "E1", "right_arm", "--out", out)
+    assert done.returncode == 0, done.stderr
+    assert "3 components" in done.stdout and "calibration" in done.stdout
+    assert "classifier" in done.stdout
+    assert ExerciseModel.load(out, exercise="CTK").gmm.n_components_ == 3
+    done = _cli("learn", "--exercise", "CTK", "--correct", KERAAL / "G3-CTK-C-0.txt.gz",
+                "--out", out)
+    assert done.returncode == 2 and "two correct" in done.stderr and "Traceback" not in done.stderr

@@ -187,3 +187,21 @@ def test_classifier_confidence_and_unknown():
     arrays, meta = clf.to_arrays()
     back = ErrorClassifier.from_arrays(arrays, json.loads(json.dumps(meta)))
     assert np.allclose(back.probabilities(x), clf.probabilities(x))
+
+
+@pytest.mark.parametrize("exercise", ["CTK", "ELK", "RTK"])
+def test_shipped_models_load_and_assess_without_training(exercise, monkeypatch):
+    from poppy_coach.analysis import classifier, gmm
+    from poppy_coach.analysis.assessment import assess
+    from poppy_coach.paths import MODELS_DIR
+
+    model = ExerciseModel.load(MODELS_DIR / f"{exercise}.npz", exercise=exercise)
+    assert model.classifier is not None and len(model.calibration.loo_frames) > 300
+
+    def no_training(*args, **kwargs):
+        raise AssertionError("assessing must not train")
+
+    monkeypatch.setattr(gmm.RiemannianGMM, "fit", no_training)
+    monkeypatch.setattr(classifier.ErrorClassifier, "fit", no_training)
+    result = assess(model, read_recording(DATA / "G3-CTK-C-1.txt.gz")).to_json()
+    assert 0 <= result["global"] <= 100

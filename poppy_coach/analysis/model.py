@@ -94,7 +94,7 @@ class Calibration:
 
 
 @dataclass
-class _Core:
+class CoreFit:
     """What one GMM fit gives: used for the model and for its leave-one-out copies."""
 
     gmm: RiemannianGMM
@@ -131,7 +131,7 @@ class FitReport:
     features and labels (by the full model)."""
 
     loo: list[Scored]
-    loo_cores: list[_Core]
+    loo_cores: list[CoreFit]
     loo_features: list[np.ndarray]
     error_features: list[np.ndarray]
     error_labels: list[str]
@@ -156,12 +156,12 @@ def _warp_demos(demos: list[np.ndarray], band: float) -> tuple[np.ndarray, np.nd
 
 
 def _fit_core(demos: list[np.ndarray], n_components: int | None, reg_covar: float,
-              band: float) -> _Core:
+              band: float) -> CoreFit:
     points, times = _warp_demos(demos, band)
     k = None if n_components is None else min(n_components, len(points))
     gmm = RiemannianGMM(n_components=k, reg_covar=reg_covar).fit(points, time_pose_manifold())
     means, covariances = gmr(gmm, times)
-    return _Core(gmm, times, means, covariances)
+    return CoreFit(gmm, times, means, covariances)
 
 
 def frame_log_likelihood(gmm: RiemannianGMM, times: np.ndarray, poses: np.ndarray,
@@ -181,7 +181,7 @@ def deviation(poses: np.ndarray, ideal_poses: np.ndarray) -> np.ndarray:
     return pose_manifold().log(poses, ideal_poses)
 
 
-def _score(core: _Core, poses: np.ndarray, start: int, band: float) -> Scored:
+def _score(core: CoreFit, poses: np.ndarray, start: int, band: float) -> Scored:
     x = poses[start:]
     alignment = dtw.align(x, core.ideal_means, pose_manifold(), band)
     j = alignment.index_of_x(len(x))
@@ -193,7 +193,7 @@ def _score(core: _Core, poses: np.ndarray, start: int, band: float) -> Scored:
 CLASSIFIER_PHASES = 4  # the deviation is averaged over each quarter of the ideal movement
 
 
-def _classifier_features(core: _Core, poses: np.ndarray, scored: Scored) -> np.ndarray:
+def _classifier_features(core: CoreFit, poses: np.ndarray, scored: Scored) -> np.ndarray:
     """A recording's summary for the classifier: its mean deviation from the ideal movement
     in each phase (equal parts of the ideal time line), so that an error of one phase (the
     left arm lifted while the right one is up) is not averaged away; (PHASES * 66,)."""
@@ -305,8 +305,8 @@ class ExerciseModel:
     # -- scoring ------------------------------------------------------------------------------
 
     @property
-    def _core(self) -> _Core:
-        return _Core(self.gmm, self.ideal_times, self.ideal_means, self.ideal_covariances)
+    def core(self) -> CoreFit:
+        return CoreFit(self.gmm, self.ideal_times, self.ideal_means, self.ideal_covariances)
 
     def start_frame(self, recording: Recording, poses: np.ndarray | None = None) -> int:
         """Start detection: ``START_MARGIN`` frames before the first threshold crossing."""
@@ -319,9 +319,9 @@ class ExerciseModel:
 
     def score(self, recording: Recording) -> tuple[np.ndarray, Scored]:
         """(poses, Scored) of a recording: start detection, alignment, log-likelihoods."""
-        return self.score_with(self._core, recording)
+        return self.score_with(self.core, recording)
 
-    def score_with(self, core: _Core, recording: Recording) -> tuple[np.ndarray, Scored]:
+    def score_with(self, core: CoreFit, recording: Recording) -> tuple[np.ndarray, Scored]:
         """``score`` with another fit's GMM and ideal movement (the evaluation's folds)."""
         poses = features(recording)
         return poses, _score(core, poses, self.start_frame(recording, poses), self.band)
@@ -333,7 +333,7 @@ class ExerciseModel:
 
     def deviation_features(self, poses: np.ndarray, scored: Scored) -> np.ndarray:
         """The classifier's input for a scored pose sequence: its mean tangent deviation."""
-        return _classifier_features(self._core, poses, scored)
+        return _classifier_features(self.core, poses, scored)
 
     def classifier_features(self, recording: Recording) -> np.ndarray:
         return self.deviation_features(*self.score(recording))
