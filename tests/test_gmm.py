@@ -139,7 +139,8 @@ def test_euclidean_case_matches_scikit_learn():
 def test_one_component_mean_is_the_karcher_mean():
     X, _ = _three_clusters()
     gmm = RiemannianGMM(n_components=1).fit(X, SMALL)
-    assert SMALL.dist(gmm.means_[0], SMALL.karcher_mean(X)) < 1e-7
+    # EM's Karcher iterations stop at an update below gmm.KARCHER_TOL (1e-6).
+    assert SMALL.dist(gmm.means_[0], SMALL.karcher_mean(X)) < 1e-5
 
 
 def test_quaternion_signs_do_not_matter():

@@ -24,6 +24,10 @@ log = logging.getLogger(__name__)
 
 _LOG_2PI = np.log(2 * np.pi)
 ARRAYS_VERSION = 1  # layout of to_arrays(); bump on any change
+# Karcher tolerance inside EM (norm of the last mean update, radians / feature units):
+# a mean error of 1e-6 changes the log-likelihood by ~N_k * 1e-12 / reg_covar, far below
+# EM's own tolerance, and costs about half the iterations of 1e-8.
+KARCHER_TOL = 1e-6
 _threadpools: ThreadpoolController | None = None
 
 
@@ -168,7 +172,7 @@ class RiemannianGMM:
         means), Sigma = S + reg I from the tangents at the final means.
         Returns (weights, means, cov, prec_chol, tangents, scatter)."""
         nk = resp.sum(0) + 10 * np.finfo(float).eps
-        means, tangents = manifold.karcher_means(X, resp.T, init=old_means)
+        means, tangents = manifold.karcher_means(X, resp.T, init=old_means, tol=KARCHER_TOL)
         scatter = self._scatter(tangents, resp, nk)
         cov = scatter + self.reg_covar * np.eye(manifold.tangent_dim)
         return nk / len(X), means, cov, _precision_cholesky(cov), tangents, scatter
