@@ -223,3 +223,30 @@ def test_a_bus_that_stops_answering_is_lost(watched):
     assert wait_for(lambda: stops)
     time.sleep(0.1)
     assert len(stops) == 1 and "does not answer" in stops[0]
+
+
+def test_start_up_retries_the_bus_then_names_the_missing_motors(monkeypatch):
+    import pypot.robot.config as pypot_config
+    from pypot.dynamixel.io import DxlError
+    real_from_config = pypot_config.from_config
+    attempts = []
+
+    def flaky_bus(config, strict=True, **kwargs):  # the bus answers on the third attempt
+        attempts.append(config["controllers"])
+        if len(attempts) < 3:
+            raise DxlError("Could not find the motors (45, 46) on bus /dev/ttyFAKE.")
+        return real_from_config(config, use_dummy_io=True)
+
+    monkeypatch.setattr(pypot_config, "from_config", flaky_bus)
+    robot = open_robot(None, port="/dev/ttyFAKE", wrists=True, retries=3, retry_delay=0.0,
+                       monitor=False)
+    try:
+        assert len(attempts) == 3 and "l_wrist_y" in robot.motors
+        assert all(c["port"] == "/dev/ttyFAKE" for c in attempts[0].values())
+    finally:
+        robot.close()
+    attempts.clear()
+    monkeypatch.setattr(pypot_config, "from_config",
+                        lambda config, **kw: flaky_bus({"controllers": {}}, **kw))
+    with pytest.raises(RobotError, match=r"/dev/ttyFAKE.*after 2 attempts.*motors \(45, 46\)"):
+        open_robot(None, port="/dev/ttyFAKE", retries=2, retry_delay=0.0)
