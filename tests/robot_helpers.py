@@ -39,13 +39,18 @@ class Hands(threading.Thread):
         super().__init__(daemon=True)
         self.robot, self.trajectory, self.duration, self.rate = robot, trajectory, duration, rate
         self.t0 = 0.0
+        self._halt = threading.Event()
 
     def run(self) -> None:
         self.t0 = time.monotonic()
-        while (t := time.monotonic() - self.t0) < self.duration:
+        while (t := time.monotonic() - self.t0) < self.duration and not self._halt.is_set():
             for motor, value in self.trajectory(t).items():
                 place(self.robot, motor, value)
             time.sleep(1.0 / self.rate)
+
+    def stop(self) -> None:
+        self._halt.set()
+        self.join()
 
 
 class Sampler(threading.Thread):

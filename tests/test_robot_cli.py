@@ -66,14 +66,17 @@ def test_teach_records_what_the_hands_do(tmp_path, capsys, monkeypatch):
 
     def open_and_move(*args, **kwargs):  # the therapist takes the dummy's right arm
         r = real_open(*args, **kwargs)
-        Hands(r, lambda t: {"r_shoulder_y": -50 * smooth_step(t, 0.5, 0.8)}, 4.0).start()
-        opened.append(r)
+        hands = Hands(r, lambda t: {"r_shoulder_y": -50 * smooth_step(t, 0.5, 0.8)}, 4.0)
+        hands.start()
+        opened.append(hands)
         return r
 
     monkeypatch.setattr(robot_api, "open_robot", open_and_move)
     save_move(Move(np.arange(3) / 10, ("head_z",), np.zeros((3, 1))), "arm", tmp_path)
     code = main(["teach", "arm", "--simulator", "dummy", "--parts", "right_arm",
                  "--idle-stop", "0.5", "--motions-dir", str(tmp_path)])
+    for hands in opened:
+        hands.stop()
     assert code == 0 and "saved" in capsys.readouterr().out
     move = load_move("arm", tmp_path)
     assert move.positions[:, move.motors.index("r_shoulder_y")].min() < -49

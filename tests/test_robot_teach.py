@@ -30,6 +30,7 @@ def test_teach_records_the_hands_trajectory(robot, tmp_path):
     assert all(compliance[m] for m in teacher.motors)  # the taught arm is free
     assert not any(compliance[m] for m in others)  # the rest holds its posture
     assert teacher.wait(5.0), "recording should stop by itself after 0.5 s of stillness"
+    hands.stop()
     move = teacher.stop()
     assert move.motors == ("r_shoulder_y", "r_shoulder_x", "r_arm_z", "r_elbow_y")
     assert not any(robot.compliant()[m] for m in teacher.motors)  # held after teaching
@@ -61,6 +62,7 @@ def test_stop_on_command_ends_the_recording(robot):
     hands.start()
     time.sleep(0.6)
     move = teacher.stop()
+    hands.stop()
     assert teacher.done
     assert move.duration < 1.0
     assert move.positions[:, move.motors.index("r_shoulder_x")].min() < -20
