@@ -137,3 +137,29 @@ def test_cli_learn_from_files_then_assess(tmp_path):
     done = _cli("learn", "--exercise", "CTK", "--correct", KERAAL / "G3-CTK-C-0.txt.gz",
                 "--out", out)
     assert done.returncode == 2 and "two correct" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_cli_evaluate_writes_table_one(tmp_path):
+    rows = ["file,exercise,label,error,body_part"]
+    rows += [f"{KERAAL}/G3-CTK-C-{i}.txt.gz,CTK,correct,," for i in range(3)]
+    rows += [f"{KERAAL}/G3-CTK-E1B{b}-{i}.txt.gz,CTK,error,E1,{part}"
+             for b, part in ((1, "left_arm"), (2, "right_arm")) for i in (0, 1)]
+    (tmp_path / "index.csv").write_text("\n".join(rows) + "\n")
+    out = tmp_path / "table.md"
+    done = _cli("evaluate", "--index", tmp_path / "index.csv", "--out", out)
+    assert done.returncode == 0, done.stderr
+    table = out.read_text()
+    assert "### CTK" in table and "detection AUC" in table
+    assert table.count("| G3-CTK-") == 7
+    csv_lines = out.with_suffix(".csv").read_text().splitlines()
+    assert csv_lines[0].startswith("exercise,recording,label") and len(csv_lines) == 8
+
+
+def test_cli_bad_index_names_file_and_row(tmp_path):
+    (tmp_path / "index.csv").write_text("file,exercise,label\nx.txt,CTK,correct\n")
+    done = _cli("learn", "--index", tmp_path / "index.csv")
+    assert done.returncode == 2 and "missing column" in done.stderr and "row 1" in done.stderr
+    (tmp_path / "index.csv").write_text("file,exercise,label,error,body_part\n"
+                                        "x.txt,CTK,wrong,,\n")
+    done = _cli("learn", "--index", tmp_path / "index.csv")
+    assert done.returncode == 2 and "row 2" in done.stderr
