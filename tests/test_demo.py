@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 import subprocess
 import sys
 
@@ -10,6 +11,7 @@ import pytest
 from poppy_coach.records import read_session
 from poppy_coach.session.demo import DEMO_REPETITIONS, demo_recordings
 from poppy_coach.session.models import model_path
+from poppy_coach.voice import wav_duration
 
 pytest.importorskip("zenoh")
 pytest.importorskip("gpiozero")
@@ -28,8 +30,8 @@ def test_demo_recordings_are_real_keraal_repetitions():
 def test_demo_runs_a_whole_session_and_writes_the_report(tmp_path):
     out = tmp_path / "demo"
     result = subprocess.run(
-        [sys.executable, "-m", "poppy_coach.cli", "demo", "--out", str(out), "--speed", "8",
-         "--mute"], capture_output=True, text=True, timeout=300)
+        [sys.executable, "-m", "poppy_coach.cli", "demo", "--out", str(out), "--speed", "8"],
+        capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stdout + result.stderr[-3000:]
     report = out / "report" / "report.html"
     assert f"report: {report}" in result.stdout
@@ -42,18 +44,9 @@ def test_demo_runs_a_whole_session_and_writes_the_report(tmp_path):
     # the patient's recordings: correct first, then left arm and right arm too low
     assert reps[0]["global_score"] > max(reps[1]["global_score"], reps[2]["global_score"])
     assert any(r["feedback"] in ("advice", "replay") for r in reps[1:3])
-    assert "Now it is your turn" in result.stdout  # the sentences are printed when mute
-
-
-@needs_model
-def test_demo_speaks_to_wav_files(tmp_path):
-    if subprocess.run(["which", "espeak-ng"], capture_output=True).returncode != 0:
-        pytest.skip("espeak-ng is not installed")
-    from poppy_coach.session.demo import run_demo
-    from poppy_coach.voice import wav_duration
-
-    result = run_demo(tmp_path, speed=8.0)
-    assert result.end_reason == "completed"
-    wavs = sorted(result.speech_dir.glob("*.wav"))
-    assert len(wavs) == len(result.said) and all(wav_duration(w) > 0.3 for w in wavs)
-    assert result.report.exists()
+    said = result.stdout.split("The robot said:")[1].split("Repetitions:")[0]
+    assert "Now it is your turn" in said
+    if shutil.which("espeak-ng"):  # else the voice is mute and only logs
+        wavs = sorted((out / "speech").glob("*.wav"))
+        assert len(wavs) == len(said.strip().splitlines())
+        assert all(wav_duration(w) > 0.3 for w in wavs)

@@ -22,12 +22,13 @@ log = logging.getLogger(__name__)
 
 class CoachRobot:
     def __init__(self, robot: Robot, motions_dir: str | Path = MOTIONS_DIR, *,
-                 speed: float = 1.0, after: str = "rest",
+                 speed: float = 1.0, after: str = "rest", approach_speed: float | None = None,
                  teach_parts: Sequence[str] = ("both_arms",)):
         self.robot = robot
         self.motions_dir = Path(motions_dir)
         self.speed = speed
-        self.player = ExercisePlayer(robot, self.motions_dir, after=after)
+        self.player = ExercisePlayer(robot, self.motions_dir, after=after,
+                                     approach_speed=approach_speed)
         self.teach_parts = tuple(teach_parts)
         self._teacher: Teacher | None = None
 

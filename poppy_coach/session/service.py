@@ -82,7 +82,12 @@ class CoachService:
         self._open_controls()
 
         from poppy_coach.session.robot_adapter import CoachRobot
-        coach_robot = CoachRobot(self.robot, speed=cfg.robot.speed, after=cfg.robot.after_play)
+        # The simulator has no inertia: there (the demo) the approaches to a posture are
+        # sped up with the demonstration; a real robot always approaches gently.
+        approach = self.robot.approach_speed * (max(1.0, cfg.robot.speed)
+                                                if self.robot.simulated else 1.0)
+        coach_robot = CoachRobot(self.robot, speed=cfg.robot.speed, after=cfg.robot.after_play,
+                                 approach_speed=approach)
         self.runner.coach = Coach(coach_robot, self.voice, assessor_for, records,
                                   self.settings, publisher=self.publisher,
                                   post=self.runner.post)
