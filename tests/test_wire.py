@@ -139,3 +139,34 @@ def test_send_time_is_stamped_in_place():
     wire.stamp_send_time(data, 1234.5)
     frame = decode(bytes(data))
     assert frame.send_time == 1234.5 and frame.capture_time == 1.25 and frame.seq == 41
+
+
+_coordinate = st.floats(-wire.MAX_COORDINATE, wire.MAX_COORDINATE, width=32)
+_time = st.floats(allow_nan=False, allow_infinity=False)
+
+
+@st.composite
+def _bodies(draw):
+    ids = draw(st.lists(st.integers(0, 2**64 - 1), max_size=wire.MAX_BODIES, unique=True))
+    bodies = []
+    for body_id in ids:
+        p = np.array(draw(st.lists(_coordinate, min_size=N_JOINTS * 3, max_size=N_JOINTS * 3)))
+        seed = draw(st.integers(0, 2**32 - 1))
+        q = np.random.default_rng(seed).normal(size=(N_JOINTS, 4))
+        q /= np.linalg.norm(q, axis=-1, keepdims=True)
+        q[draw(st.lists(st.integers(0, N_JOINTS - 1), max_size=7))] = 0.0
+        s = np.array(draw(st.lists(st.integers(0, 2), min_size=N_JOINTS, max_size=N_JOINTS)))
+        bodies.append(Body(body_id, p.reshape(N_JOINTS, 3), q, s.astype(np.uint8)))
+    return bodies
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.integers(0, 2**64 - 1), _time, _time, _bodies())
+def test_round_trip_of_any_valid_frame(seq, capture_time, send_time, bodies):
+    frame = decode(encode(seq, capture_time, send_time, bodies))
+    assert (frame.seq, frame.capture_time, frame.send_time) == (seq, capture_time, send_time)
+    assert [b.id for b in frame.bodies] == [b.id for b in bodies]
+    for got, sent in zip(frame.bodies, bodies):
+        np.testing.assert_array_equal(got.positions, sent.positions.astype(np.float32))
+        np.testing.assert_array_equal(got.orientations, sent.orientations.astype(np.float32))
+        np.testing.assert_array_equal(got.tracking, sent.tracking)
