@@ -27,7 +27,7 @@ def test_motions_lists_durations(motions, capsys):
 
 def test_play_a_move_on_the_dummy(motions, capsys):
     args = ["play", "lift", "--simulator", "dummy", "--motions-dir", str(motions)]
-    assert main(args + ["--speed", "4", "--mirror", "--reverse"]) == 0
+    assert main(args + ["--speed", "4", "--mirror", "--reverse", "--parts", "left_arm"]) == 0
     assert "played lift" in capsys.readouterr().out
 
 

@@ -84,6 +84,18 @@ def test_mirror_and_reverse_on_the_robot(robot):
         pytest.approx(move.positions[0, 0], abs=0.5)
 
 
+def test_parts_plays_only_those_body_parts(robot):
+    move = recorded()
+    handle = MovePlayer(robot).play(move, 4, parts=["trunk"])
+    assert handle.wait(10)
+    time.sleep(0.1)
+    pos = robot.positions()
+    assert pos["abs_z"] == pytest.approx(move.positions[-1, 2], abs=0.5)
+    assert pos["r_shoulder_y"] == pytest.approx(0.0, abs=0.5)
+    with pytest.raises(ValueError):
+        MovePlayer(robot).play(move, parts=["head"])
+
+
 def test_after_rest_goes_back_to_the_rest_posture(robot):
     handle = MovePlayer(robot, after="rest").play(recorded(), 4)
     assert handle.wait(10)

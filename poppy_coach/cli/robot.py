@@ -54,6 +54,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--speed", type=_speed, default=1.0, help="speed factor (default 1)")
     p.add_argument("--mirror", action="store_true", help="swap left and right")
     p.add_argument("--reverse", action="store_true", help="play backwards")
+    p.add_argument("--parts", nargs="+", choices=PARTS,
+                   help="play only these body parts of a move (default all)")
     p.add_argument("--after", choices=["hold", "rest"],
                    help="hold the last posture or go to rest (default: hold for a move, "
                         "rest for an exercise)")
@@ -122,11 +124,14 @@ def teach(args: argparse.Namespace) -> int:
 
 
 def play(args: argparse.Namespace) -> int:
+    from poppy_coach.errors import InputError
     from poppy_coach.phrases import PhraseBook
     from poppy_coach.robot import ExercisePlayer, MovePlayer, RobotBusy, RobotError, load_move
     from poppy_coach.robot.exercise import exercise_path, load_exercise
     is_exercise = exercise_path(args.name, args.motions_dir).exists()
     if is_exercise:
+        if args.parts:
+            raise InputError(None, "--parts applies to a move, not to an exercise")
         exercise = load_exercise(args.name, args.motions_dir)
         book = PhraseBook.load(args.lang)
     else:
@@ -144,7 +149,7 @@ def play(args: argparse.Namespace) -> int:
                                  reverse=args.reverse)
         else:
             handle = MovePlayer(robot, after=args.after or "hold").play(
-                move, args.speed, mirror=args.mirror, reverse=args.reverse)
+                move, args.speed, mirror=args.mirror, reverse=args.reverse, parts=args.parts)
         try:
             while not handle.wait(0.2):
                 pass

@@ -120,10 +120,6 @@ class PlayHandle:
         if self._stop.is_set():
             raise MotionStopped
 
-    def check(self) -> None:
-        if self._stop.is_set():
-            raise MotionStopped
-
     def _run(self) -> None:
         try:
             self._body(self)

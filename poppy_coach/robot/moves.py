@@ -102,7 +102,8 @@ class Move:
 
     def only(self, motors: list[str] | tuple[str, ...]) -> "Move":
         """The move restricted to the given motors (those it has)."""
-        keep = [i for i, m in enumerate(self.motors) if m in set(motors)]
+        wanted = set(motors)
+        keep = [i for i, m in enumerate(self.motors) if m in wanted]
         return Move(self.times, tuple(self.motors[i] for i in keep), self.positions[:, keep],
                     self.framerate, dict(self.meta))
 

@@ -9,9 +9,11 @@ timestamps, start() returns at once, and the handle pauses, resumes and stops.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 from poppy_coach.robot.motion import PlayHandle, run_approach, run_move
 from poppy_coach.robot.moves import Move
+from poppy_coach.robot.parts import motors_of
 from poppy_coach.robot.robot import Robot
 
 AFTER = ("hold", "rest")
@@ -55,11 +57,20 @@ class MovePlayer:
         self.rate = rate
 
     def play(self, move: Move, speed: float = 1.0, *, mirror: bool = False,
-             reverse: bool = False, after: str | None = None) -> PlayHandle:
-        """Start playing; returns at once with the motion's handle."""
+             reverse: bool = False, parts: Sequence[str] | None = None,
+             after: str | None = None) -> PlayHandle:
+        """Start playing; returns at once with the motion's handle.
+
+        ``parts`` (e.g. ``["right_arm"]``) plays only those body parts of the move (after
+        the mirror); the other motors hold their posture.
+        """
         speed = check_speed(speed)
         after = check_after(after or self.after)
         move = transformed(move, mirror, reverse)
+        if parts is not None:
+            move = move.only(motors_of(parts))
+            if not move.motors:
+                raise ValueError(f"the move has no motors in {', '.join(parts)}")
         name = move.meta.get("name", "move")
 
         def body(h: PlayHandle) -> None:
