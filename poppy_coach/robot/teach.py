@@ -50,13 +50,12 @@ class Teacher:
         self.max_duration = max_duration
         self.trim_margin = trim_margin
         self.hold_after = hold_after
-        self._times: list[float] = []
-        self._rows: list[list[float]] = []
+        self._samples: list[tuple[float, list[float]]] = []  # appended whole: safe to read
         self._handle: PlayHandle | None = None
 
     def start(self) -> "Teacher":
         """Make the parts compliant and start recording (returns at once)."""
-        self._times, self._rows = [], []
+        self._samples = []
         self._handle = self.robot.run_motion("teach", self._record, self.rate)
         return self
 
@@ -83,9 +82,11 @@ class Teacher:
 
     def move(self) -> Move:
         """The trimmed move recorded so far."""
-        times, rows = np.array(self._times), np.array(self._rows)
-        if len(times) < 2:
+        samples = list(self._samples)
+        if len(samples) < 2:
             raise MotionError(None, "no motion recorded (not a single sample)")
+        times = np.array([t for t, _ in samples])
+        rows = np.array([row for _, row in samples])
         start, end = still_trim(times, rows, self.still_threshold, self.trim_margin)
         if end - start < 1:
             raise MotionError(None, f"no motion recorded: no motor of {', '.join(self.parts)}"
@@ -108,8 +109,7 @@ class Teacher:
                 now = time.monotonic()
                 pos = robot.positions(self.motors)
                 row = [pos[m] for m in self.motors]
-                self._times.append(now)
-                self._rows.append(row)
+                self._samples.append((now, row))
                 if anchor is None:
                     anchor = np.array(row)
                 elif np.max(np.abs(np.array(row) - anchor)) > self.still_threshold:
