@@ -18,8 +18,6 @@ import logging
 import signal
 import threading
 import time
-from dataclasses import replace
-from pathlib import Path
 from typing import Any, Callable
 
 from poppy_coach.config import Config
