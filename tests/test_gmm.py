@@ -220,5 +220,9 @@ def test_degenerate_data_without_regularisation_is_a_clear_error():
     X = np.repeat(SMALL.project(np.r_[0.0, 1, 0, 0, 0, 1, 2, 3])[None], 20, axis=0)
     with pytest.raises(ValueError, match="reg_covar"):
         RiemannianGMM(n_components=1, reg_covar=0.0).fit(X, SMALL)
+    zero = X.copy()
+    zero[3, 1:5] = 0.0
+    with pytest.raises(ValueError, match="row 3"):
+        RiemannianGMM(n_components=1).fit(zero, SMALL)
     with pytest.raises(ValueError, match="NaN"):
         RiemannianGMM(n_components=1).fit(np.full((5, 8), np.nan), SMALL)

@@ -96,6 +96,12 @@ class RiemannianGMM:
             raise ValueError(f"X must be (N, {manifold.ambient_dim}), got {X.shape}")
         if not np.all(np.isfinite(X)):
             raise ValueError("X contains NaN or infinite values")
+        if manifold.sphere_ambient_index.size:
+            norms = np.linalg.norm(X[:, manifold.sphere_ambient_index], axis=-1)  # (N, J)
+            if norms.min() < 1e-6:
+                row, j = np.unravel_index(np.argmin(norms), norms.shape)
+                raise ValueError(f"X row {row}: quaternion factor {j} of the manifold's S^3 "
+                                 f"factors is (near) zero; it cannot be an orientation")
         X = manifold.project(X)
         n = len(X)
         if self.n_components is not None:
@@ -338,8 +344,8 @@ class RiemannianGMM:
         for key, ok, what in checks:
             if not ok:
                 raise ModelError(source, what, where=f"key '{key}'")
-        if stored._s3_amb.size:
-            norms = np.linalg.norm(means[:, stored._s3_amb], axis=-1)
+        if stored.sphere_ambient_index.size:
+            norms = np.linalg.norm(means[:, stored.sphere_ambient_index], axis=-1)
             if np.abs(norms - 1).max() > 1e-6:
                 raise ModelError(source, "a quaternion of a mean is not unit norm", where="key 'means'")
         try:

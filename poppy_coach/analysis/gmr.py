@@ -40,7 +40,7 @@ def gmr_output_manifold(gmm: RiemannianGMM, input_factor: int = 0) -> ProductMan
 def _sign_continuous(manifold: ProductManifold, x: np.ndarray) -> np.ndarray:
     """Flip output quaternions along the query axis so consecutive ones have a positive dot
     (same rotations; easier to plot and to compare). Vectorised by a cumulative product."""
-    idx = manifold._s3_amb
+    idx = manifold.sphere_ambient_index
     if not idx.size or len(x) < 2:
         return x
     q = x[:, idx]  # (M, J, 4)

@@ -99,19 +99,23 @@ def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("...i,...i->...", v, v))
 
 
+def _log_scale(w: np.ndarray, nv: np.ndarray) -> np.ndarray:
+    """Factor turning the vector part of r = conj(base) * x into Log: sign(w) theta / |v|,
+    theta = atan2(|v|, |w|) (the sign aligns r to w >= 0: q ~ -q). Near |v| = 0 it tends
+    to 1 / |w|, used there so nothing is divided by ~0; a zero quaternion gives 0."""
+    sign = np.where(w < 0, -1.0, 1.0)
+    w = w * sign
+    theta = np.arctan2(nv, w)
+    small = nv < 1e-12
+    return sign * np.where(small, 1.0 / np.where(small & (w > 0), w, 1.0),
+                           theta / np.where(small, 1.0, nv))
+
+
 def s3_log(x: np.ndarray, base: np.ndarray) -> np.ndarray:
     """Log_base(x) in S^3 tangent coordinates (..., 3); x and base need not be unit norm."""
     r = qmul(qconj(base), x)
-    w = r[..., 0]
     v = r[..., 1:]
-    sign = np.where(w < 0, -1.0, 1.0)
-    w = w * sign
-    nv = _norm(v)
-    theta = np.arctan2(nv, w)
-    # theta / |v| -> 1 / w as |v| -> 0 (w > 0 there), so no division by ~0.
-    small = nv < 1e-12
-    scale = np.where(small, 1.0 / np.where(small & (w > 0), w, 1.0), theta / np.where(small, 1.0, nv))
-    return v * (sign * scale)[..., None]
+    return v * _log_scale(r[..., 0], _norm(v))[..., None]
 
 
 def s3_exp(u: np.ndarray, base: np.ndarray) -> np.ndarray:
@@ -128,15 +132,9 @@ def s3_log_outer(points_t: np.ndarray, bases: np.ndarray) -> np.ndarray:
     (4 x 4) @ (4 x N) matmul per base and factor, and the component rows are contiguous:
     about 4x faster than the broadcast form on the GMM's (K, N, J) batches."""
     r = _left_matrix(qconj(bases)) @ points_t[None]  # (K, J, 4, N)
-    w = r[:, :, 0]
     v = r[:, :, 1:]
-    sign = np.where(w < 0, -1.0, 1.0)
-    w = w * sign
     nv = np.sqrt(v[:, :, 0] ** 2 + v[:, :, 1] ** 2 + v[:, :, 2] ** 2)
-    theta = np.arctan2(nv, w)
-    small = nv < 1e-12
-    scale = np.where(small, 1.0 / np.where(small & (w > 0), w, 1.0), theta / np.where(small, 1.0, nv))
-    return v * (sign * scale)[:, :, None]
+    return v * _log_scale(r[:, :, 0], nv)[:, :, None]
 
 
 def s3_transport_matrix(u: np.ndarray) -> np.ndarray:
@@ -238,6 +236,11 @@ class ProductManifold:
     @property
     def n_factors(self) -> int:
         return len(self.factors)
+
+    @property
+    def sphere_ambient_index(self) -> np.ndarray:
+        """(J, 4) ambient columns of the S^3 factors: x[..., idx] is (..., J, 4)."""
+        return self._s3_amb
 
     def signature(self) -> np.ndarray:
         """Int array describing the factors (Euclidean: its dim, Sphere3: -3), for files."""
