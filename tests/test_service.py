@@ -353,3 +353,60 @@ def test_host_lost_mid_session_then_sigterm_mid_repetition(service, controller):
     assert len(session.repetitions) == 1
     assert session.of_type("session_end")[0]["reason"] == "shutdown"
     assert service.got("STOPPING=1")
+
+
+@needs_model
+def test_in_process_mock_button_and_overheating_motor(tmp_path):
+    """The service in this process: the mock button starts a session; a warm motor is
+    announced; an overheating one makes the safety monitor stop the robot and the session."""
+    from gpiozero.pins.mock import MockFactory
+
+    from poppy_coach.config import (Config, ExerciseEntry, RecordsConfig, RobotConfig,
+                                    SessionConfig, VoiceConfig)
+    from poppy_coach.session.coach import State
+    from poppy_coach.session.service import CoachService
+
+    port = free_tcp_port()
+    config = Config(robot=RobotConfig(simulator="dummy", speed=4.0),
+                    link=loopback_link(port, listen=True, site=SITE, robot=ROBOT),
+                    session=SessionConfig(programme=[ExerciseEntry("CTK", 2)], language="en",
+                                          patient="T-2"),
+                    voice=VoiceConfig(engine="none"), records=RecordsConfig(data_dir=str(tmp_path)))
+    notify_path = tmp_path / "notify.sock"
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM)
+    sock.bind(str(notify_path))
+    service = CoachService(config, pin_factory=MockFactory(), keyboard=False,
+                           notifier=SystemdNotifier({"NOTIFY_SOCKET": str(notify_path)}))
+    stop = threading.Event()
+    loop = threading.Thread(target=service.run, args=(stop,), daemon=True)
+    try:
+        service.start()
+        assert sock.recv(4096).startswith(b"READY=1")
+        loop.start()
+        service.button.pin.drive_low()
+        time.sleep(0.1)
+        service.button.pin.drive_high()
+        deadline = time.monotonic() + 20
+        while service.coach.state is not State.DEMONSTRATING:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        robot = service.robot
+        robot.temperatures = lambda: {m: 53.0 for m in robot.motors}
+        robot.safety.check()
+        robot.temperatures = lambda: {m: 56.0 for m in robot.motors}
+        robot.safety.check()
+        while service.coach.state is not State.IDLE:
+            assert time.monotonic() < deadline
+            time.sleep(0.05)
+        assert robot.safety_stopped and all(robot.compliant().values())
+        said = [u.text for u in service.voice.history] if service.voice.wait_idle(5) else []
+        assert service.voice.phrases.text("motor_warm") in said
+    finally:
+        stop.set()
+        if loop.is_alive():
+            loop.join(5)
+        service.close()
+        sock.close()
+    (path,) = SessionRecords(tmp_path).paths("T-2")
+    end = read_session(path).of_type("session_end")[0]
+    assert end["reason"] == "safety" and "overheating" in end["detail"]

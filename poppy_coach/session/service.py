@@ -110,11 +110,9 @@ class CoachService:
         return robot
 
     def _on_motor_warning(self, motor: str, temperature: float) -> None:
+        """The safety monitor's warning (52 C): said aloud; at 55 C it stops the robot."""
         log.warning("motor %s warm (%.0f C)", motor, temperature)
-        try:
-            self.voice.say_phrase("motor_warm", motor=motor, temperature=round(temperature))
-        except Exception:  # a phrase missing from the dictionary: the log line says it
-            log.debug("no motor_warm phrase")
+        self.voice.say_phrase("motor_warm")
 
     def _open_link(self) -> None:
         from poppy_coach.link.receiver import Receiver
