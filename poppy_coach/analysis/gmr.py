@@ -13,6 +13,7 @@ docs/geometry.md.
 from __future__ import annotations
 
 import logging
+from typing import NamedTuple
 
 import numpy as np
 
@@ -21,7 +22,19 @@ from poppy_coach.analysis.manifold import ProductManifold
 
 log = logging.getLogger(__name__)
 
-_CHUNK = 64  # query times per block: bounds the (chunk, K, d, d) transport matrices
+_CHUNK = 64  # query times per block: bounds the (chunk, K, ...) intermediate arrays
+
+
+class _Conditioned(NamedTuple):
+    """The components conditioned on the input, in each component's own tangent spaces."""
+
+    input_factor: int
+    in_sub: ProductManifold
+    out_sub: ProductManifold
+    mu_in: np.ndarray  # (K, ambient_in)
+    mu_out: np.ndarray  # (K, ambient_out)
+    gain: np.ndarray  # (K, d_out, d_in): S_oi S_ii^-1
+    cond_cov: np.ndarray  # (K, d_out, d_out): S_oo - S_oi S_ii^-1 S_io
 
 
 def _output_factors(gmm: RiemannianGMM, input_factor: int) -> list[int]:
@@ -80,29 +93,28 @@ def gmr(
     # A = S_oi S_ii^-1 and the conditional covariance S_oo - A S_io, at each component mean.
     gain = np.swapaxes(np.linalg.solve(s_ii, np.swapaxes(s_oi, 1, 2)), 1, 2)
     cond_cov = s_oo - gain @ np.swapaxes(s_oi, 1, 2)
-    mu_in, mu_out = gmm.means_[:, in_amb], gmm.means_[:, out_amb]
+    parts = _Conditioned(input_factor, in_sub, out_sub, gmm.means_[:, in_amb],
+                         gmm.means_[:, out_amb], gain, cond_cov)
 
     means = np.empty((len(t), out_sub.ambient_dim))
     covs = np.empty((len(t), out_sub.tangent_dim, out_sub.tangent_dim))
     with single_thread_blas():
         for start in range(0, len(t), _CHUNK):
             block = slice(start, start + _CHUNK)
-            means[block], covs[block] = _gmr_block(
-                gmm, out_sub, t[block], input_factor, in_sub, mu_in, mu_out, gain, cond_cov,
-                tol, max_iter)
+            means[block], covs[block] = _gmr_block(gmm, parts, t[block], tol, max_iter)
     return _sign_continuous(out_sub, means), covs
 
 
-def _gmr_block(gmm, out_sub, t, input_factor, in_sub, mu_in, mu_out, gain, cond_cov, tol, max_iter):
-    h = np.exp(gmm.log_responsibilities(t, factors=[input_factor]))  # (M, K)
-    delta = in_sub.log(t[:, None, :], mu_in[None, :, :])  # (M, K, d_in)
-    offset = np.einsum("koi,mki->mko", gain, delta)  # at each component's output mean
+def _gmr_block(gmm: RiemannianGMM, c: _Conditioned, t: np.ndarray, tol: float, max_iter: int):
+    out_sub = c.out_sub
+    h = np.exp(gmm.log_responsibilities(t, factors=[c.input_factor]))  # (M, K)
+    delta = c.in_sub.log(t[:, None, :], c.mu_in[None, :, :])  # (M, K, d_in)
+    offset = np.einsum("koi,mki->mko", c.gain, delta)  # at each component's output mean
     # Start from the prediction of the most responsible component.
     best = np.argmax(h, axis=1)
-    rows = np.arange(len(t))
-    x = out_sub.exp(offset[rows, best], mu_out[best])
+    x = out_sub.exp(offset[np.arange(len(t)), best], c.mu_out[best])
     for _ in range(max_iter):
-        pred = out_sub.log_outer(mu_out, x) + out_sub.transport(offset, mu_out[None], x[:, None])
+        pred = out_sub.log_outer(c.mu_out, x) + out_sub.transport(offset, c.mu_out[None], x[:, None])
         step = np.einsum("mk,mkd->md", h, pred)
         if np.max(np.linalg.norm(step, axis=-1)) < tol:
             break
@@ -113,6 +125,6 @@ def _gmr_block(gmm, out_sub, t, input_factor, in_sub, mu_in, mu_out, gain, cond_
     # Law of total covariance at the estimate: transported component covariances plus the
     # spread of the component predictions around the combined one.
     weighted = pred * np.sqrt(h)[..., None]
-    total = (out_sub.transport_mixture_covariance(h, cond_cov, mu_out, x)
+    total = (out_sub.transport_mixture_covariance(h, c.cond_cov, c.mu_out, x)
              + np.swapaxes(weighted, 1, 2) @ weighted - step[:, :, None] * step[:, None, :])
     return x, 0.5 * (total + np.swapaxes(total, 1, 2))
