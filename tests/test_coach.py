@@ -14,32 +14,8 @@ from poppy_coach.session.coach import (
     Press, Remote, SafetyStop, State, body_in_view, choose_feedback)
 from poppy_coach.session.runner import MAX_QUEUED_FRAMES, CoachRunner
 
-try:  # the real events when the live assessor is there, stand-ins with the same names if not
-    from poppy_coach.analysis.live import ErrorRecognised, RepetitionEnded, RepetitionStarted
-except ImportError:
-    @dataclass(frozen=True)
-    class RepetitionStarted:
-        t: float
-        index: int
-
-    @dataclass(frozen=True)
-    class ErrorRecognised:
-        t: float
-        label: str
-        body_part: str
-        confidence: float
-        advice: str
-
-    @dataclass(frozen=True)
-    class RepetitionEnded:
-        t: float
-        index: int
-        start: float
-        end: float
-        global_score: float
-        body_parts: dict
-        segments: list
-        error: dict | None
+from poppy_coach.analysis.live import ErrorRecognised, RepetitionEnded, RepetitionStarted
+from poppy_coach.errors import InputError
 
 
 class FakeRobot:
@@ -85,6 +61,8 @@ class FakeVoice:
     def say_phrase(self, name, **fields):
         if name not in FakeRobot.PHRASES:
             for book in self.BOOKS:
+                if name not in book and f"{name}_1" not in book:
+                    raise InputError(None, f"no phrase named {name!r}")
                 book.text(name if name in book else f"{name}_1", **fields)
         self.said.append(name)
 
@@ -644,3 +622,9 @@ def test_records_written_by_the_real_session_records_read_back(tmp_path):
     assert [r["global_score"] for r in session.repetitions] == [91.0, 45.0]
     assert session.repetitions[1]["error"]["body_part"] == "left_arm"
     assert rig.publisher.sessions == [(path.stem, "P-01")]
+
+
+def test_a_taught_exercise_without_an_introduction_of_its_own():
+    rig = Rig(CoachSettings(programme=(ExercisePlan("taught-20261213-101500", 1),)))
+    rig.coach.handle(Press("short"))
+    assert rig.voice.said[1] == "intro_taught" and rig.coach.state is State.INTRODUCING

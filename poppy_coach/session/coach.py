@@ -31,7 +31,10 @@ from typing import Any, Callable, Iterable, Protocol
 
 import numpy as np
 
+from poppy_coach.analysis.live import (ErrorRecognised, LiveEvent, RepetitionEnded,
+                                       RepetitionStarted)
 from poppy_coach.analysis.skeleton import UPPER_BODY
+from poppy_coach.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -76,9 +79,9 @@ class Voice(Protocol):  # poppy_coach.voice.Voice
         """Drop the queued sentences and cut the one being spoken."""
 
 
-class Assessor(Protocol):
+class Assessor(Protocol):  # poppy_coach.analysis.live.LiveAssessor
     def push(self, t: float, positions: np.ndarray, orientations: np.ndarray,
-             tracking: np.ndarray) -> list: ...
+             tracking: np.ndarray) -> list[LiveEvent]: ...
 
     def reset(self) -> None: ...
 
@@ -389,7 +392,12 @@ class Coach:
         plan = self._remaining.pop(0)
         self._progress = _ExerciseProgress(plan)
         self._assessor = self.assessor_for(plan.exercise)
-        self.voice.say_phrase(f"intro_{plan.exercise.lower()}", repetitions=plan.repetitions)
+        try:
+            self.voice.say_phrase(f"intro_{plan.exercise.lower()}",
+                                  repetitions=plan.repetitions)
+        except InputError:  # an exercise taught on this robot has no introduction of its own
+            self.voice.say_phrase("intro_taught", exercise=plan.exercise,
+                                  repetitions=plan.repetitions)
         for phrase in self.robot.instructions(plan.exercise):
             self.voice.say_phrase(phrase)
         self._record("exercise_start", exercise=plan.exercise, repetitions=plan.repetitions)
@@ -434,26 +442,24 @@ class Coach:
             if self.state is not State.WATCHING:
                 break  # the exercise or the session ended: the rest of the events are moot
 
-    def _on_assessment(self, event: Any) -> None:
-        # Dispatch on the event's class name (poppy_coach.analysis.live's events).
-        kind = type(event).__name__
+    def _on_assessment(self, event: LiveEvent) -> None:
         p = self._progress
-        if kind == "RepetitionStarted":
+        if isinstance(event, RepetitionStarted):
             p.advised_this_repetition = False
             p.encourage_left = None
             p.repetition_started_wall = time.time()
             self._last_progress = self.clock()
-        elif kind == "ErrorRecognised":
+        elif isinstance(event, ErrorRecognised):
             if not p.advised_this_repetition:
                 # Advice while moving, once per repetition, as soon as the error is seen.
                 self.voice.say(event.advice)
                 p.advised_this_repetition = True
                 self._emit("advice", exercise=p.plan.exercise, label=event.label,
                            body_part=event.body_part, advice=event.advice)
-        elif kind == "RepetitionEnded":
+        elif isinstance(event, RepetitionEnded):
             self._on_repetition(event)
 
-    def _on_repetition(self, event: Any) -> None:
+    def _on_repetition(self, event: RepetitionEnded) -> None:
         p = self._progress
         self._last_progress = self.clock()
         error = event.error
