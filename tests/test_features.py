@@ -31,7 +31,8 @@ def test_positions_relative_to_spine_shoulder_in_spine_lengths(rec):
     k = UPPER_BODY.index(Joint.SpineShoulder)
     assert np.allclose(x[:, k, 4:], 0.0)
     m = UPPER_BODY.index(Joint.SpineMid)
-    expected = (rec.positions[:, Joint.SpineMid] - rec.positions[:, Joint.SpineShoulder]) / spine
+    p, _ = F.face_sensor(rec.positions, rec.orientations, F.body_yaw(rec.positions))
+    expected = (p[:, Joint.SpineMid] - p[:, Joint.SpineShoulder]) / spine
     assert np.allclose(x[:, m, 4:], expected)
     # The spine joint is about one spine length below SpineShoulder.
     assert np.median(np.linalg.norm(x[:, m, 4:], axis=1)) == pytest.approx(1.0, rel=0.05)
@@ -57,8 +58,10 @@ def test_quaternions_unit_and_sign_continuous(rec):
 def test_one_frame_equals_the_row_of_a_sequence(rec):
     seq = F.recording_features(rec)
     scale = float(np.median(F.spine_length(rec.positions)))
+    yaw = F.body_yaw(rec.positions)
     for t in (0, 57, rec.n_frames - 1):
-        one = F.pose_features(rec.positions[t], rec.orientations[t], scale=scale, reference=seq[t])
+        one = F.pose_features(rec.positions[t], rec.orientations[t], scale=scale,
+                              reference=seq[t], yaw=yaw)
         assert one.shape == (F.POSE_DIM,)
         assert np.allclose(one, seq[t])
 
@@ -72,3 +75,27 @@ def test_body_part_factors_pick_the_part_joints():
         assert sub.ambient_dim == 1 + 7 * len(joints)
     all_parts = set().union(*(F.body_part_factors(p, with_time=False) for p in BODY_PARTS))
     assert all_parts == set(range(22))
+
+
+def _turned(rec, degrees):
+    from scipy.spatial.transform import Rotation
+
+    r = Rotation.from_euler("y", degrees, degrees=True)
+    q = rec.orientations.copy()
+    has = np.linalg.norm(q, axis=-1) > 0.5
+    q[has] = (r * Rotation.from_quat(q[has], scalar_first=True)).as_quat(scalar_first=True)
+    return rec.positions @ r.as_matrix().T, q
+
+
+def test_features_do_not_depend_on_where_the_person_faces(rec):
+    a = F.recording_features(rec)
+    for degrees in (-25, 10, 40):
+        p, q = _turned(rec, degrees)
+        assert F.body_yaw(p) == pytest.approx(F.body_yaw(rec.positions) - np.radians(degrees),
+                                              abs=1e-9)
+        b = F.pose_features(p, q)
+        assert np.allclose(a, b, atol=1e-9)
+    # Facing the sensor: the hip line lies along the sensor's x axis.
+    p, _ = F.face_sensor(rec.positions, rec.orientations, F.body_yaw(rec.positions))
+    hips = np.median(p[:, Joint.HipRight] - p[:, Joint.HipLeft], axis=0)
+    assert abs(hips[2]) < 1e-3 * abs(hips[0]) + 1e-3 and hips[0] > 0

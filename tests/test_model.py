@@ -53,9 +53,13 @@ def test_calibration_maps_the_experts_median_to_100_percent(small):
     cal = model.calibration
     frames = cal.loo_frames[:, 0]
     assert cal.frame_percent("global", np.median(frames) + 1e-9) == pytest.approx(100.0, abs=0.5)
-    assert cal.frame_percent("global", frames.min() - 1) == 0.0
-    p = cal.frame_percent("global", np.sort(frames))
-    assert (np.diff(p) >= 0).all()
+    q05, median = np.quantile(frames, [0.05, 0.5])
+    assert cal.frame_percent("global", q05) == pytest.approx(10.0, abs=0.5)
+    assert cal.frame_percent("global", q05 - (median - q05)) == pytest.approx(5.0, abs=0.1)
+    far = cal.frame_percent("global", np.array([q05 - 100, q05 - 1000, q05 - 10000]))
+    assert (far > 0).all() and (np.diff(far) < 0).all()  # poor frames still ordered
+    x = np.linspace(frames.min() - 500, frames.max() + 10, 2000)
+    assert (np.diff(cal.frame_percent("global", x)) >= 0).all()
 
 
 def test_save_load_round_trip(small, tmp_path):

@@ -4,6 +4,8 @@ A pose is the 11 ``UPPER_BODY`` joints, each as (orientation quaternion w,x,y,z,
 positions relative to SpineShoulder divided by the spine length (SpineShoulder to SpineMid),
 so that people of different sizes and places in front of the sensor compare; quaternions
 sign-consistent (one hemisphere per joint), so that means and filters of them are valid.
+Both are first turned about the vertical so that the hips face the sensor (``body_yaw``):
+the paper's features assume the person sits square to the sensor.
 
 Flat layout of one pose (``POSE_DIM`` = 77 values), joint by joint in ``UPPER_BODY`` order:
     [qw, qx, qy, qz, px, py, pz] * 11
@@ -21,8 +23,8 @@ from functools import lru_cache
 import numpy as np
 
 from poppy_coach.analysis import quaternion
-from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
-from poppy_coach.analysis.skeleton import BODY_PARTS, UPPER_BODY, Joint, Recording
+from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3, qmul
+from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, UPPER_BODY, Joint, Recording
 
 FEATURE_JOINTS: tuple[Joint, ...] = UPPER_BODY
 N_FEATURE_JOINTS = len(FEATURE_JOINTS)
@@ -46,9 +48,29 @@ def sign_align(quaternions: np.ndarray, reference: np.ndarray) -> np.ndarray:
     return np.where(dot < 0, -q, q)
 
 
+def body_yaw(positions: np.ndarray) -> float:
+    """Angle (radians) of the rotation about the sensor's vertical (y) axis that brings the
+    hip line (HipLeft -> HipRight) onto the sensor's x axis, i.e. the person facing the
+    sensor; the circular mean over the given frames ((25, 3) or (T, 25, 3))."""
+    p = np.asarray(positions, dtype=float).reshape(-1, N_JOINTS, 3)
+    v = p[:, Joint.HipRight] - p[:, Joint.HipLeft]
+    n = np.maximum(np.hypot(v[:, 0], v[:, 2]), 1e-9)
+    return float(np.arctan2(np.sum(v[:, 2] / n), np.sum(v[:, 0] / n)))
+
+
+def face_sensor(positions: np.ndarray, orientations: np.ndarray, yaw: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Positions (..., 3) and quaternions (..., 4) turned by ``yaw`` about the vertical."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    rotation = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    turn = np.array([np.cos(yaw / 2), 0.0, np.sin(yaw / 2), 0.0])
+    return positions @ rotation.T, qmul(turn, orientations)
+
+
 def pose_features(positions: np.ndarray, orientations: np.ndarray,
                   scale: float | np.ndarray | None = None,
-                  reference: np.ndarray | None = None) -> np.ndarray:
+                  reference: np.ndarray | None = None,
+                  yaw: float | None = None) -> np.ndarray:
     """Skeleton frame(s) -> flat pose vector(s).
 
     Args:
@@ -57,6 +79,9 @@ def pose_features(positions: np.ndarray, orientations: np.ndarray,
         scale: spine length to divide positions by. None: the median spine length of the
             given frames (one frame: its own), which is steadier than a per-frame length.
             A live assessor passes the length it has estimated so far.
+        yaw: rotation about the vertical that makes the person face the sensor (``body_yaw``);
+            None: estimated from the given frames. People do not sit square to the sensor
+            (here 7-10 degrees off, 2-5 in KIMORE), and 10 degrees halves a correct score.
         reference: (POSE_DIM,) pose whose quaternions give each joint's hemisphere
             (typically the model's ideal pose). None: w >= 0 for the first frame, then sign
             continuity in time.
@@ -72,10 +97,11 @@ def pose_features(positions: np.ndarray, orientations: np.ndarray,
         scale = float(np.median(spine_length(p)))
     scale = np.maximum(np.asarray(scale, dtype=float), _MIN_SPINE)
     scale = scale[..., None, None] if scale.ndim == 1 else scale
+    yaw = body_yaw(p) if yaw is None else yaw
     joints = list(FEATURE_JOINTS)
-    rel = (p[:, joints] - p[:, [Joint.SpineShoulder]]) / scale
     quat = q[:, joints]
     quat = quat / np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
+    rel, quat = face_sensor((p[:, joints] - p[:, [Joint.SpineShoulder]]) / scale, quat, yaw)
     if reference is None:
         # First frame in the w >= 0 hemisphere, then each frame near the previous one.
         quat = np.concatenate([sign_align(quat[:1], _IDENTITY), quat[1:]])

@@ -53,6 +53,7 @@ DEFAULT_COMPONENTS = 6
 # Kinect's noise (1 cm on a 20 cm spine = 0.05; 0.05^2 = 2.5e-3), so that no direction of
 # the pose space is trusted more precisely than the sensor can measure it.
 DEFAULT_REG_COVAR = 2.5e-3
+TAIL_QUANTILE = 0.05  # below the experts' 5th percentile frame, the score decays smoothly
 DEFAULT_WINDOW_SECONDS = 0.5  # motion-value window W (10 frames at Kinect v2's 20 Hz here)
 log = logging.getLogger(__name__)
 
@@ -70,9 +71,12 @@ class Calibration:
     log-likelihoods at each level form ``loo_frames``: how an unseen correct execution
     scores, frame by frame. A frame scores 100 * min(1, 2 F), F being the fraction of those
     held-out expert frames that scored lower: 100 % from the experts' median up, 10 % at
-    their 5th percentile, 0 % below all of them. A recording or a segment scores the mean of
-    its frames: the share of the movement done as well as the experts, softly. No constant
-    in log-likelihood units is set by hand; only the experts' own scores are used.
+    their 5th percentile. Below it the score keeps falling, never reaching 0 (so that two
+    poor executions are still told apart): 10 % / (1 + d / s), with d the distance below
+    the 5th percentile and s the experts' own spread (median - 5th percentile): 5 % one
+    spread below, 1 % nine spreads below. A recording or a segment scores the mean of its
+    frames: the share of the movement done as well as the experts, softly. No constant in
+    log-likelihood units is set by hand; only the experts' own scores are used.
     """
 
     loo_frames: np.ndarray  # (n_frames, len(LEVELS)) held-out expert frame log-likelihoods
@@ -81,12 +85,17 @@ class Calibration:
 
     def __post_init__(self) -> None:
         self._sorted = np.sort(np.asarray(self.loo_frames, dtype=float), axis=0)
+        self._q05, self._median = np.quantile(self._sorted, [TAIL_QUANTILE, 0.5], axis=0)
 
     def frame_percent(self, level: str, frame_scores: float | np.ndarray) -> np.ndarray:
         """Per-frame log-likelihood(s) at a level -> percent(s), same shape."""
-        ref = self._sorted[:, LEVELS.index(level)]
-        fraction = np.searchsorted(ref, np.asarray(frame_scores, dtype=float)) / len(ref)
-        return 100.0 * np.minimum(1.0, 2.0 * fraction)
+        k = LEVELS.index(level)
+        x = np.asarray(frame_scores, dtype=float)
+        fraction = np.searchsorted(self._sorted[:, k], x) / len(self._sorted)
+        body = 100.0 * np.minimum(1.0, 2.0 * fraction)
+        spread = max(self._median[k] - self._q05[k], 1e-9)
+        tail = 200.0 * TAIL_QUANTILE / (1.0 + np.maximum(self._q05[k] - x, 0.0) / spread)
+        return np.where(x >= self._q05[k], np.maximum(body, 200.0 * TAIL_QUANTILE), tail)
 
     def percent(self, level: str, frame_scores: np.ndarray) -> float:
         """Frames' log-likelihoods at a level -> the recording's (or segment's) percent."""
