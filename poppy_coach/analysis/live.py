@@ -133,7 +133,8 @@ class LiveAssessor:
         min_progress, rest_frames, leave_fraction, min_length, max_length: repetition
             finding (see ``RepetitionFinder``); leave_fraction is of the ideal movement's
             excursion from its final pose, min_length and max_length of the ideal
-            movement's length (a shorter repetition is abandoned, not scored), rest_frames
+            movement's length (a shorter repetition is abandoned, not scored; a patient
+            may move several times slower than the experts), rest_frames
             defaults to twice the motion window (1 s).
     """
 
@@ -142,7 +143,7 @@ class LiveAssessor:
                  band: float = 0.2, hold_inferred: bool = False,
                  frame_rate: float | None = None, min_progress: float = 0.85,
                  rest_frames: int | None = None, leave_fraction: float = 0.25,
-                 min_length: float = 0.3, max_length: float = 3.0):
+                 min_length: float = 0.3, max_length: float = 8.0):
         self.model = model
         self.language = language
         self.min_confidence = min_confidence

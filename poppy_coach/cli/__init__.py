@@ -12,10 +12,10 @@ import logging
 import sys
 
 from poppy_coach import __version__
-from poppy_coach.cli import analysis, link, robot, session
+from poppy_coach.cli import analysis, link, live, robot, session
 from poppy_coach.errors import InputError
 
-_AREAS = (analysis, robot, link, session)
+_AREAS = (analysis, robot, link, session, live)
 
 
 def build_parser() -> argparse.ArgumentParser:

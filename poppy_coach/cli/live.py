@@ -1,0 +1,120 @@
+"""Commands of the live assessor: kimore-study, live-benchmark."""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+from pathlib import Path
+
+from poppy_coach.errors import InputError
+from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
+
+KIMORE = SHARED_DATA_DIR / "kimore"
+KERAAL_INDEX = SHARED_DATA_DIR / "keraal" / "index.csv"
+
+
+def register(commands: argparse._SubParsersAction) -> None:
+    """Add this area's commands to the parser."""
+    p = commands.add_parser(
+        "kimore-study", help="learn KIMORE exercises from the experts, correlate with TS",
+        description="Learn each KIMORE exercise from the Expert subjects' recordings cut into "
+                    "repetitions, score every other subject (offline and live), and print the "
+                    "Spearman correlation of the scores with the clinical total score TS_EsN.")
+    p.add_argument("--data", type=Path, default=KIMORE,
+                   help="KIMORE folder with index.csv and scores.csv (default: %(default)s)")
+    p.add_argument("--exercise", action="append", help="only these (Es1, Es2, Es3; repeatable)")
+    p.add_argument("--per-expert", type=int, default=3,
+                   help="middle repetitions of each expert to learn from (default: %(default)s)")
+    p.add_argument("--json", type=Path, help="also write every subject's scores here")
+    p.set_defaults(run=_kimore_study)
+
+    p = commands.add_parser(
+        "live-benchmark", help="per-frame cost of the live assessor; latency over zenoh",
+        description="Stream recordings of the model's exercise through the live assessor and "
+                    "print the per-frame cost (median, p99, max), frames per second on one core "
+                    "and memory; with --zenoh, also the latency from a host process's publish "
+                    "to the assessor's events over zenoh on loopback.")
+    p.add_argument("--model", type=Path, default=MODELS_DIR / "CTK.npz",
+                   help="exercise model (default: %(default)s)")
+    p.add_argument("--index", type=Path, default=KERAAL_INDEX,
+                   help="index CSV whose recordings of the model's exercise are streamed")
+    p.add_argument("--passes", type=int, default=3, help="passes over the recordings")
+    p.add_argument("--zenoh", action="store_true", help="also measure end to end over zenoh")
+    p.add_argument("--rate", type=float, default=30.0, help="zenoh replay rate, frames/s")
+    p.add_argument("--seconds", type=float, default=20.0, help="zenoh run length")
+    p.set_defaults(run=_live_benchmark)
+
+
+def _rows(path: Path, columns: tuple[str, ...]) -> list[dict]:
+    try:
+        with open(path, newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in columns if c not in (reader.fieldnames or [])]
+            if missing:
+                raise InputError(path, f"missing column(s) {', '.join(missing)}", where="row 1")
+            return list(reader)
+    except FileNotFoundError:
+        raise InputError(path, "no such file") from None
+
+
+def _kimore_study(args: argparse.Namespace) -> int:
+    from poppy_coach.analysis.kimore_study import study_exercise
+    from poppy_coach.recordings import read_recording
+
+    index = _rows(args.data / "index.csv", ("subject", "group", "exercise", "position"))
+    scores = {r["subject"]: r for r in _rows(args.data / "scores.csv", ("subject",))}
+    exercises = args.exercise or sorted({r["exercise"] for r in index})
+    out = {}
+    print(f"{'exercise':8s} {'experts':>7s} {'subjects':>8s}  {'offline rho (p)':>16s}  "
+          f"{'live rho (p)':>16s}")
+    for exercise in exercises:
+        recordings, groups, clinical = {}, {}, {}
+        for row in (r for r in index if r["exercise"] == exercise):
+            try:
+                recordings[row["subject"]] = read_recording(args.data / row["position"])
+            except InputError as e:
+                print(f"  skipped {row['subject']} {exercise}: {e}")
+                continue
+            groups[row["subject"]] = row["group"]
+            ts = scores.get(row["subject"], {}).get(f"TS_{exercise}")
+            clinical[row["subject"]] = float(ts) if ts not in (None, "") else math.nan
+        result, _ = study_exercise(exercise, recordings, groups, clinical, args.per_expert)
+        off, live = result.spearman("offline"), result.spearman("live")
+        n_experts = sum(g == "Expert" for g in groups.values())
+        print(f"{exercise:8s} {n_experts:7d} {len(result.subjects):8d}  "
+              f"{off[0]:+.2f} (p={off[1]:.2f})   {live[0]:+.2f} (p={live[1]:.2f})")
+        for s in result.subjects:
+            print(f"    {s.subject:7s} {s.group:10s} TS {s.clinical:5.1f}  offline "
+                  f"{s.offline:5.1f} ({s.offline_repetitions} reps)  live {s.live:5.1f} "
+                  f"({s.live_repetitions} reps)")
+        out[exercise] = {"expert_repetitions": result.expert_repetitions,
+                         "spearman_offline": off, "spearman_live": live,
+                         "subjects": [vars(s) for s in result.subjects]}
+    if args.json:
+        from poppy_coach.fileio import atomic_write_text
+
+        atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+def _live_benchmark(args: argparse.Namespace) -> int:
+    from poppy_coach.analysis.model import ExerciseModel
+    from poppy_coach.live_benchmark import end_to_end, frame_cost
+    from poppy_coach.recordings import read_recording
+
+    model = ExerciseModel.load(args.model)
+    rows = [r for r in _rows(args.index, ("file", "exercise")) if r["exercise"] == model.exercise]
+    if not rows:
+        raise InputError(args.index, f"no recording of exercise {model.exercise!r}")
+    paths = [args.index.parent / r["file"] for r in rows]
+    recordings = [read_recording(p) for p in paths]
+    print(f"live assessor, model {args.model} ({model.exercise}), {len(recordings)} recordings "
+          f"x {args.passes} passes, 2 s of rest between")
+    for line in frame_cost(model, recordings, args.passes).lines():
+        print("  " + line)
+    if args.zenoh:
+        for line in end_to_end(model, paths[0], args.rate, args.seconds).lines():
+            print("  " + line)
+    return 0

@@ -1,0 +1,83 @@
+"""KIMORE study on the real recordings: experts' recordings cut into repetitions, a model
+learned from them scores other subjects, offline and live."""
+
+import csv
+
+import numpy as np
+import pytest
+
+from poppy_coach.analysis.features import pose_manifold, recording_features
+from poppy_coach.analysis.kimore_study import (EXPERT, PhaseSignal, split_repetitions,
+                                               study_exercise)
+from poppy_coach.paths import SHARED_DATA_DIR
+
+KIMORE = SHARED_DATA_DIR / "kimore"
+pytestmark = pytest.mark.skipif(not (KIMORE / "index.csv").is_file(),
+                                reason=f"no KIMORE data in {KIMORE}")
+
+
+def load(exercise, subjects=None):
+    """Recordings and groups by subject; the few files the reader rejects are left out (as
+    the kimore-study command does, saying so)."""
+    from poppy_coach.errors import InputError
+    from poppy_coach.recordings import read_recording
+
+    recordings, groups = {}, {}
+    for r in csv.DictReader(open(KIMORE / "index.csv")):
+        if r["exercise"] == exercise and (subjects is None or r["subject"] in subjects):
+            try:
+                recordings[r["subject"]] = read_recording(KIMORE / r["position"])
+            except InputError:
+                continue
+            groups[r["subject"]] = r["group"]
+    return recordings, groups
+
+
+@pytest.mark.parametrize("exercise", ["Es1", "Es2", "Es3"])
+def test_expert_recordings_are_cut_into_about_five_repetitions(exercise):
+    recordings, groups = load(exercise)
+    experts = [s for s in recordings if groups[s] == EXPERT]
+    signal = PhaseSignal.fit([recording_features(recordings[s]) for s in experts])
+    counts = []
+    for s in experts:
+        reps = split_repetitions(recordings[s], signal)
+        counts.append(len(reps))
+        assert all(1.0 <= r.duration <= 15.0 for r in reps)
+    # KIMORE asks for five repetitions; the first or last may be cut short or merged.
+    assert np.median(counts) >= 3 and max(counts) <= 8, counts
+
+
+def test_every_subject_is_cut_at_the_same_phase():
+    recordings, groups = load("Es1")
+    experts = [s for s in recordings if groups[s] == EXPERT]
+    signal = PhaseSignal.fit([recording_features(recordings[s]) for s in experts])
+    m = pose_manifold()
+    starts = {s: np.array([recording_features(r)[0] for r in
+                           split_repetitions(recordings[s], signal)]) for s in recordings}
+    common = m.karcher_mean(np.concatenate([starts[s] for s in experts]))
+    for s, poses in starts.items():
+        frames = recording_features(recordings[s])
+        # Each subject's cuts lie in one posture, shared by all: nearer the experts' mean
+        # cut pose than most of that subject's own frames are.
+        assert np.median(m.dist(poses, common)) < np.median(m.dist(frames, common)), s
+
+
+def test_a_model_from_experts_scores_other_subjects_offline_and_live():
+    # Healthy and low-back-pain subjects (a stroke patient moving far from the experts can
+    # lose the online alignment: docs/live.md)
+    subjects = ["E_ID1", "E_ID2", "NE_ID1", "NE_ID2", "B_ID1"]
+    recordings, groups = load("Es1", subjects)
+    clinical = {s: float(i) for i, s in enumerate(subjects)}
+    result, model = study_exercise("Es1", recordings, groups, clinical, per_expert=2)
+    assert result.expert_repetitions == 4 and len(model.ideal_times) > 15
+    others = [s for s in subjects if groups[s] != EXPERT]
+    assert [s.subject for s in result.subjects] == others
+    for s in result.subjects:
+        assert 0 <= s.offline <= 100 and s.offline_repetitions >= 3
+        assert 0 <= s.live <= 100 and s.live_repetitions >= 3
+        # The live assessor finds about as many repetitions as the offline cut.
+        assert abs(s.live_repetitions - s.offline_repetitions) <= 2
+        # Offline and live score the same movements: their means are close.
+        assert abs(s.live - s.offline) <= 15
+    rho, p, n = result.spearman("offline")
+    assert n == len(others) and -1 <= rho <= 1 and 0 <= p <= 1
