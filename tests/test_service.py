@@ -410,3 +410,21 @@ def test_in_process_mock_button_and_overheating_motor(tmp_path):
     (path,) = SessionRecords(tmp_path).paths("T-2")
     end = read_session(path).of_type("session_end")[0]
     assert end["reason"] == "safety" and "overheating" in end["detail"]
+
+
+def test_start_up_failures_exit_with_one_line(tmp_path):
+    """A bad key: exit 2 (the unit does not restart); no robot on the bus: exit 1 (it does)."""
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[robot]\nsimulatr = \"dummy\"\n")
+    run = subprocess.run([sys.executable, "-m", "poppy_coach.cli", "serve", "--config", str(bad)],
+                         capture_output=True, text=True, timeout=60)
+    assert run.returncode == 2
+    assert run.stderr.strip().splitlines()[-1].startswith(
+        f"poppy-coach: error: {bad}: key robot.simulatr: unknown key")
+    no_robot = tmp_path / "real.toml"
+    no_robot.write_text(f'[robot]\nport = "{tmp_path}/ttyNONE"\n[records]\ndata_dir = "{tmp_path}"\n')
+    run = subprocess.run([sys.executable, "-m", "poppy_coach.cli", "serve", "--config",
+                          str(no_robot)], capture_output=True, text=True, timeout=60)
+    assert run.returncode == 1
+    assert "start-up failed: could not open the robot" in run.stderr
+    assert "Traceback" not in run.stderr

@@ -7,9 +7,9 @@ coach (``CoachRunner.step``) and pings the watchdog. SIGTERM or SIGINT: STOPPING
 session ends cleanly (motion stopped, records closed), everything is closed, exit 0.
 
 A part that fails while running never takes the process down: callbacks post to the
-runner, which logs any error and ends the session safely. Start-up failures (no robot, a
-bad configuration, a missing model) exit non-zero with one clear line, and systemd's
-Restart=on-failure tries again.
+runner, which logs any error and ends the session safely. Start-up failures exit with one
+clear line: 2 for a bad configuration or model (the unit does not restart on it), 1 for
+anything else (no robot on the bus, no network), which systemd's Restart=on-failure retries.
 """
 
 from __future__ import annotations
@@ -21,6 +21,7 @@ import time
 from typing import Any, Callable
 
 from poppy_coach.config import Config
+from poppy_coach.errors import InputError
 from poppy_coach.session.coach import (Coach, CoachSettings, Frame, HostBack, HostLost, Press,
                                        Remote, SafetyStop, State)
 from poppy_coach.session.notify import SystemdNotifier
@@ -210,7 +211,13 @@ def serve(config: Config) -> int:
     signal.signal(signal.SIGINT, on_signal)
     service = CoachService(config)
     try:
-        service.start()
+        try:
+            service.start()
+        except InputError:
+            raise  # a bad configuration or model: the CLI names it, exit 2, no restart
+        except Exception as e:  # no robot on the bus, no network...: systemd retries
+            log.error("start-up failed: %s", e)
+            return 1
         service.run(stop)
     finally:
         t0 = time.monotonic()
