@@ -151,7 +151,7 @@ class RawPublisher:
         self.session = open_session(link)
         self.publisher = self.session.declare_publisher(skeleton_key(link.site, link.robot))
         deadline = time.monotonic() + WAIT
-        while not self.publisher.matching_status:
+        while not self.publisher.matching_status.matching:
             assert time.monotonic() < deadline, "no receiver matched"
             time.sleep(0.01)
 

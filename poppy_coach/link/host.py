@@ -55,11 +55,14 @@ class Host:
 
     def run(self) -> HostStats:
         """Publish until the source ends or ``stop()``; returns the counts."""
-        # Live frames: dropped rather than queued when the network is congested, sent at
-        # once (express: no batching), ahead of other traffic.
+        # Sent at once (express: no batching), ahead of other traffic. When the link is
+        # congested a sensor's frame is dropped (the next one is due in 33 ms); a replay
+        # waits instead, so that a recording made from it is complete.
+        congestion = (zenoh.CongestionControl.DROP if self.source.live
+                      else zenoh.CongestionControl.BLOCK)
         publisher = self.session.declare_publisher(
-            self.key, congestion_control=zenoh.CongestionControl.DROP,
-            priority=zenoh.Priority.REAL_TIME, express=True)
+            self.key, congestion_control=congestion, priority=zenoh.Priority.REAL_TIME,
+            express=True)
         token = self.session.liveliness().declare_token(self.token_key)
         log.info("host: publishing %s on %s", self.source.name, self.key)
         try:
@@ -80,10 +83,10 @@ class Host:
 
     def _wait_for_receiver(self, publisher: zenoh.Publisher) -> None:
         deadline = time.monotonic() + self.wait_for_receiver
-        while not publisher.matching_status and time.monotonic() < deadline:
+        while not publisher.matching_status.matching and time.monotonic() < deadline:
             if self._stop.wait(0.01):
                 return
-        if not publisher.matching_status:
+        if not publisher.matching_status.matching:
             log.warning("host: no receiver after %.1f s, publishing anyway",
                         self.wait_for_receiver)
 

@@ -30,9 +30,14 @@ class RecordResult:
     stats: ReceiverStats
 
 
+# A recording wants every frame, not the freshest one: a ring of about 8 s at 30 fps rides
+# out a busy moment of the recording machine.
+RECORD_SETTINGS = ReceiverSettings(ring_size=256)
+
+
 def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
            until_host_leaves: bool = True, stop: threading.Event | None = None,
-           settings: ReceiverSettings = ReceiverSettings()) -> RecordResult:
+           settings: ReceiverSettings = RECORD_SETTINGS) -> RecordResult:
     """Record the stream of ``link`` into the new file ``out``.
 
     Stops after ``duration`` seconds from the first frame, when ``stop`` is set, or (with
