@@ -116,6 +116,42 @@ class BaseLog:
         return np.sqrt(np.einsum("nd,nd->n", v, v))
 
 
+class PoseDistances:
+    """Geodesic distances of points to N fixed bases, for DTW cost rows and matrices.
+
+    For unit quaternions the S^3 distance depends only on |<b, x>| (the w of conj(b) * x),
+    so a whole row is one product per joint and a few element-wise operations; the angle is
+    atan2(sqrt(1 - w^2), |w|), exact to ~1e-8 rad near zero, which a DTW cost does not feel
+    (the tangent vectors of ``BaseLog`` keep full precision where they are needed).
+    """
+
+    def __init__(self, manifold: ProductManifold, bases: np.ndarray):
+        lay = _Layout(manifold)
+        bases = np.asarray(bases, dtype=float)
+        self._q_amb, self._e_amb = lay.q_amb, lay.e_amb
+        self._bq = np.ascontiguousarray(np.moveaxis(bases[:, lay.q_amb], 0, -1))  # (J, 4, N)
+        self._be = bases[:, lay.e_amb]  # (N, E)
+        self._be2 = np.einsum("ne,ne->n", self._be, self._be)
+
+    def _finish(self, w: np.ndarray, e: np.ndarray) -> np.ndarray:
+        aw = np.minimum(np.abs(w), 1.0)
+        theta = np.arctan2(np.sqrt(1.0 - aw * aw), aw)
+        e2 = np.einsum("...e,...e->...", e, e)[..., None] + self._be2 - 2.0 * (e @ self._be.T)
+        return np.sqrt(np.maximum(np.einsum("j...->...", theta * theta) + e2, 0.0))
+
+    def row(self, x: np.ndarray) -> np.ndarray:
+        """(N,) distances of one point."""
+        q = x[self._q_amb]  # (J, 4)
+        w = np.matmul(q[:, None, :], self._bq)[:, 0, :]  # (J, N)
+        return self._finish(w, x[self._e_amb])
+
+    def matrix(self, points: np.ndarray) -> np.ndarray:
+        """(L, N) distances of L points."""
+        q = np.moveaxis(points[:, self._q_amb], 1, 0)  # (J, L, 4)
+        w = np.matmul(q, self._bq)  # (J, L, N)
+        return self._finish(w, points[:, self._e_amb])
+
+
 class WindowMean:
     """Karcher means and distances of small sets of points (the motion-value window) on a
     manifold, as ProductManifold.karcher_mean iterates: mu <- Exp_mu(mean Log_mu(x)) until
@@ -188,6 +224,28 @@ class FrameScorer:
             const = (-0.5 * len(tan) * _LOG_2PI + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
                      + self._log_weights)
             self._parts.append((name, tan, prec, const))
+
+    def batch(self, points: np.ndarray) -> np.ndarray:
+        """(L, ambient) points -> (L, n_subsets) log-likelihoods, subsets in given order."""
+        lay = self._log.layout
+        points = np.asarray(points, dtype=float)
+        k = self._log.n
+        # Log of every point at each mean: conj(mu_k) * x = L(conj mu_k) x, one matrix per k.
+        left = _BlockProduct(len(lay.q_amb), "left")
+        q = points[:, lay.q_amb.ravel()]
+        v = np.empty((k, len(points), lay.tangent_dim))
+        for c in range(k):
+            matrix = left.set(self._log._conj_bases[c])
+            r = (q @ matrix).reshape(len(points), -1, 4)
+            v[c][:, lay.q_tan] = _s3_log_of_products(r)
+            v[c][:, lay.e_tan] = points[:, lay.e_amb] - self._log._eu[c]
+        out = np.empty((len(points), len(self._parts)))
+        for n, (_, tan, prec, const) in enumerate(self._parts):
+            z = np.matmul(v[:, :, tan], prec)  # (K, L, d)
+            a = const[:, None] - 0.5 * np.einsum("kle,kle->kl", z, z)
+            top = a.max(axis=0)
+            out[:, n] = top + np.log(np.exp(a - top).sum(axis=0))
+        return out
 
     def __call__(self, x: np.ndarray) -> dict[str, float]:
         v = self._log(x)  # (K, tangent)

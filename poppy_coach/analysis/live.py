@@ -5,21 +5,23 @@ Per frame, at a cost that does not depend on how long the stream has run:
     tracked position and orientation, so that one lost wrist does not throw the pose away;
     the frame is then left out of the scores of the levels it touches (below);
  2. pose features (``features.pose_features``, the model's feature function) with a running
-    median spine length;
+    median spine length and a running mean facing (yaw of the hip line);
  3. the motion value of the last W frames (``repetitions.OnlineMotionValue``, the same value
     as ``segmentation.motion_values``) feeds ``repetitions.RepetitionFinder``;
- 4. during a repetition: online DTW to the ideal movement (``online_dtw.OnlineDTW``, a band
-    of reference frames), the frame's GMM log-likelihoods at its aligned ideal time (global
-    and per body part) and its tangent deviation from the ideal pose, as
-    ``model._score`` and ``model._classifier_features`` take them offline;
+ 4. during a repetition: the frame's geodesic distances to the M ideal poses (one cost row,
+    O(M)); online DTW in a band of that row (``online_dtw.OnlineDTW``); the frame's GMM
+    log-likelihoods log p(pose | t) at its aligned ideal time, global and per body part;
  5. when the aligned ideal time enters the next of the model's segments (``model.segments``,
     key frames of the ideal movement): SegmentScored for the one left, SegmentBoundary.
 
-At the end of a repetition: the model's calibration turns the frames' log-likelihoods into
-percents (global, body parts), the model's classifier names the error from the mean
-deviation, and ErrorRecognised (when confident) and RepetitionEnded are emitted. Frames of
-the current repetition are kept in fixed arrays (at most ``max_frames``), because a
-back-to-back end is found a few frames late and those frames belong to the next one.
+At the end of a repetition, both of its ends are known: its cost rows are aligned again by
+the offline DTW (closed ends, the model's band), its frames rescored at those ideal times,
+and the model's own code gives the percents (calibration), the segments
+(``assessment.segment_scores``) and the error (``assessment.recognise_error``): the
+repetition is assessed exactly as ``assess`` assesses a recording of it, in a few
+milliseconds. ErrorRecognised (when confident) and RepetitionEnded follow. Frames of the
+current repetition are kept in fixed arrays (at most ``max_length`` ideal movements long),
+because a back-to-back end is found a few frames late and those frames belong to the next.
 """
 
 from __future__ import annotations
@@ -31,22 +33,22 @@ import numpy as np
 
 from poppy_coach.analysis import dtw
 from poppy_coach.analysis.advice import default_advice
-from poppy_coach.analysis.assessment import recognise_error
+from poppy_coach.analysis.assessment import recognise_error, segment_scores
 from poppy_coach.analysis.classifier import UNKNOWN
-from poppy_coach.analysis.features import (BODY_PART_NAMES, body_part_factors, pose_features,
-                                           pose_manifold, spine_length)
-from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer
-from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored, frame_log_likelihood
+from poppy_coach.analysis.features import (BODY_PART_NAMES, body_part_factors, body_yaw,
+                                           pose_features, pose_manifold, spine_length)
+from poppy_coach.analysis.frame_geometry import FrameScorer, PoseDistances
+from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored
 from poppy_coach.analysis.online_dtw import OnlineDTW
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
-from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, Tracking
+from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, Joint, Tracking
 from poppy_coach.errors import RecordingError
 
 log = logging.getLogger(__name__)
 
 _RATE_FRAMES = 5  # frames whose timestamps give the frame rate (hence the window W)
-_SCALE_FRAMES = 300  # spine lengths kept for the running median
+_BODY_FRAMES = 300  # frames kept for the running spine length and facing
 _MIN_KEPT = 0.25  # a level keeps its occluded frames when fewer than this share is clean
 
 
@@ -116,6 +118,7 @@ class RepetitionAbandoned(LiveEvent):
 _PART_JOINTS = np.array([[int(j) for j in (BODY_PARTS[p] * 2)[:4]] for p in BODY_PART_NAMES])
 _SCALE_EVERY = 10  # frames between updates of the running median spine length
 _SPINE = BODY_PART_NAMES.index("spine")
+_HIPS = [int(Joint.HipLeft), int(Joint.HipRight)]
 
 
 class LiveAssessor:
@@ -147,6 +150,7 @@ class LiveAssessor:
         self.model = model
         self.language = language
         self.min_confidence = min_confidence
+        self.strategy = strategy
         self.segments = model.segments[strategy]
         self.hold_inferred = hold_inferred
         self._frame_rate = frame_rate
@@ -155,11 +159,14 @@ class LiveAssessor:
         self._advice = default_advice()
         ideal = model.ideal_means
         m = len(ideal)
-        self._ideal_log = BaseLog(pose_manifold(), ideal)
+        self._distances = PoseDistances(pose_manifold(), ideal)
         self._scorer = FrameScorer(model.gmm, {lv: (None if lv == "global" else
                                                     body_part_factors(lv)) for lv in LEVELS})
-        self._dtw = OnlineDTW(m, self._ideal_log.dist, width=max(8, int(round(band * m))))
-        excursion = float(self._ideal_log.dist(ideal[-1]).max())
+        # log p(t) of each ideal step: frame scores are log p(pose | t), as
+        # model.frame_log_likelihood takes them.
+        self._log_p_time = model.gmm.score_samples(model.ideal_times[:, None], (0,))
+        self._dtw = OnlineDTW(m, self._band_cost, width=max(8, int(round(band * m))))
+        excursion = float(self._distances.row(ideal[-1]).max())
         self._leave = leave_fraction * excursion
         self._max_frames = int(np.ceil(max_length * m))
         self._min_frames = int(np.ceil(min_length * m))
@@ -176,12 +183,16 @@ class LiveAssessor:
         self._occluded = np.zeros((n, len(BODY_PART_NAMES)), dtype=bool)
         self._frame_scores = np.zeros((n, len(LEVELS)))
         self._ideal_index = np.zeros(n, dtype=int)
+        self._cost_rows = np.zeros((n, m))  # each frame's distances to every ideal pose
+        self._aligning = 0  # the frame whose cost row the online DTW reads
         self._held_positions = np.zeros((N_JOINTS, 3))
         self._held_orientations = np.zeros((N_JOINTS, 4))
         self._seen = np.zeros(N_JOINTS, dtype=bool)
-        self._scales = np.zeros(_SCALE_FRAMES)
-        self._n_scales = 0
+        self._spines = np.zeros(_BODY_FRAMES)
+        self._hips = np.zeros((_BODY_FRAMES, 2))  # unit hip lines (x, z) in the sensor frame
+        self._n_body = 0
         self._scale: float | None = None
+        self._yaw = 0.0
         self._frame = 0
         self._last_pose: np.ndarray | None = None
         self._reset_repetition()
@@ -242,16 +253,26 @@ class LiveAssessor:
         self._held_orientations[fresh] = q[fresh]
         self._seen |= ~lost
         occluded = lost[_PART_JOINTS].any(axis=1)
+        held = self._held_positions
+        k = self._n_body % _BODY_FRAMES
         if not occluded[_SPINE]:
-            self._scales[self._n_scales % _SCALE_FRAMES] = spine_length(self._held_positions)
-            self._n_scales += 1
-            n = min(self._n_scales, _SCALE_FRAMES)
-            if n < _SCALE_EVERY or self._n_scales % _SCALE_EVERY == 0:
-                self._scale = float(np.median(self._scales[:n]))
+            # Running body size and facing, as features.pose_features estimates them over a
+            # whole recording (median spine length, circular mean of the hip line's yaw).
+            self._spines[k] = spine_length(held)
+            if not lost[_HIPS].any():
+                hips = held[Joint.HipRight] - held[Joint.HipLeft]
+                self._hips[k] = hips[[0, 2]] / max(float(np.hypot(hips[0], hips[2])), 1e-9)
+            self._n_body += 1
+            n = min(self._n_body, _BODY_FRAMES)
+            if n < _SCALE_EVERY or self._n_body % _SCALE_EVERY == 0:
+                self._scale = float(np.median(self._spines[:n]))
+            x, z = self._hips[:n].sum(axis=0)
+            self._yaw = float(np.arctan2(z, x))
         if self._scale is None:
             self._scale = float(spine_length(p))
-        pose = pose_features(self._held_positions, self._held_orientations, scale=self._scale,
-                             reference=self._last_pose)
+            self._yaw = body_yaw(p)
+        pose = pose_features(held, self._held_orientations, scale=self._scale,
+                             reference=self._last_pose, yaw=self._yaw)
         self._last_pose = pose
         return pose, occluded
 
@@ -271,9 +292,7 @@ class LiveAssessor:
         events: list[LiveEvent] = []
         if self._finder.active:
             events += self._align(i)
-            end_distance = float(self._ideal_log.dist(self._poses[i % self._ring],
-                                                      self._dtw.n_reference - 1,
-                                                      self._dtw.n_reference)[0])
+            end_distance = float(self._cost_rows[i % self._ring, -1])
             boundaries = self._finder.push(i, motion, self._dtw.progress, end_distance,
                                            self._match_progress)
         else:
@@ -283,10 +302,12 @@ class LiveAssessor:
     def _match_progress(self) -> float:
         """Progress of the ideal pose nearest to the last pose, from the alignment on."""
         lo = self._dtw.position
-        n = self._dtw.n_reference
-        nearest = lo + int(np.argmin(self._ideal_log.dist(self._poses[self._rep_last % self._ring],
-                                                          lo, n)))
-        return nearest / (n - 1)
+        row = self._cost_rows[self._rep_last % self._ring]
+        return (lo + int(np.argmin(row[lo:]))) / (len(row) - 1)
+
+    def _band_cost(self, pose: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """The online DTW's local costs: the current frame's row, computed once in _align."""
+        return self._cost_rows[self._aligning % self._ring, lo:hi]
 
     def _apply(self, boundaries, i: int) -> list[LiveEvent]:
         events: list[LiveEvent] = []
@@ -310,11 +331,13 @@ class LiveAssessor:
         """Add frame i to the repetition: alignment, scores, deviation, segment events."""
         k = i % self._ring
         pose = self._poses[k]
+        self._cost_rows[k] = self._distances.row(pose)
+        self._aligning = i
         j = self._dtw.push(pose)
         t_ideal = self.model.ideal_times[j]
         self._ideal_index[k] = j
         scores = self._scorer(np.concatenate([[t_ideal], pose]))
-        self._frame_scores[k] = [scores[lv] for lv in LEVELS]
+        self._frame_scores[k] = [scores[lv] - self._log_p_time[j] for lv in LEVELS]
         self._rep_last = i
         events: list[LiveEvent] = []
         self._reached = max(self._reached, j)
@@ -337,7 +360,6 @@ class LiveAssessor:
         self._reached = 0
         self._segment = 0
         self._segment_first = -1
-        self._segment_results: list[dict] = []
 
     def _begin(self, start: int, now: int) -> list[LiveEvent]:
         """A repetition starts at frame ``start`` (<= now): align the frames since then."""
@@ -374,22 +396,26 @@ class LiveAssessor:
         result = {"index": self._segment, "kind": self.segments[self._segment].kind,
                   "start": float(self._times[first % self._ring]),
                   "end": float(self._times[last % self._ring]), "score": score}
-        self._segment_results.append(result)
         return [SegmentScored(t, self._segment, result["start"], result["end"], score)]
 
-    def _realign(self, rows: np.ndarray) -> None:
-        """Align the repetition's frames again, both ends known, with the offline DTW and
-        rescore them (``model.frame_log_likelihood``). Only for a repetition whose online
-        alignment lagged behind (a poorly done movement matches no ideal pose, and the band
-        stalls): once per such repetition, O(its length x ideal length)."""
+    def _final_alignment(self, rows: np.ndarray) -> Scored:
+        """The repetition's frames aligned to the ideal movement with both ends known, by
+        the offline DTW (``dtw.accumulate``, ``dtw.backtrack``) on the cost rows kept frame
+        by frame, and scored at their aligned ideal times: the repetition scored as
+        ``model.score`` scores a recording. O(repetition x ideal steps), once per
+        repetition; the online alignment drove the events during the movement (its argmin
+        may jump between similar phases, and the classifier reads deviations phase by
+        phase)."""
         model = self.model
-        poses = self._poses[rows]
-        alignment = dtw.align(poses, model.ideal_means, pose_manifold(), model.band)
+        d = dtw.accumulate(self._cost_rows[rows], model.band)
+        alignment = dtw.Alignment(dtw.backtrack(d), float(d[-1, -1]))
         j = alignment.index_of_x(len(rows))
-        self._ideal_index[rows] = j
         times = model.ideal_times[j]
-        for n, level in enumerate(LEVELS):
-            self._frame_scores[rows, n] = frame_log_likelihood(model.gmm, times, poses, level)
+        points = np.concatenate([times[:, None], self._poses[rows]], axis=1)
+        frame_scores = self._scorer.batch(points) - self._log_p_time[j][:, None]
+        self._ideal_index[rows] = j
+        self._frame_scores[rows] = frame_scores
+        return Scored(0, alignment, j, times, frame_scores, frame_scores.mean(axis=0))
 
     def _end(self, end: int) -> list[LiveEvent]:
         first = self._rep_first
@@ -398,11 +424,15 @@ class LiveAssessor:
         if end - first + 1 < self._min_frames:
             return self._abandon(end)
         t_end = float(self._times[end % self._ring])
-        if self._dtw.progress < self._min_progress:
-            self._realign(rows)
         events = self._close_segment(end, t_end)
+        scored = self._final_alignment(rows)
         percents = {lv: self._level_percent(rows, n) for n, lv in enumerate(LEVELS)}
-        error = self._error(rows)
+        error = self._error(rows, scored)
+        segments = [{"index": n, "kind": seg.kind,
+                     "start": float(self._times[rows[seg.start]]),
+                     "end": float(self._times[rows[seg.end - 1]]), "score": seg.score}
+                    for n, seg in enumerate(s for s in segment_scores(self.model, scored)
+                                            if s.strategy == self.strategy)]
         if error is not None:
             events.append(ErrorRecognised(t_end, error["label"], error["body_part"],
                                           error["confidence"], error["advice"]))
@@ -410,8 +440,7 @@ class LiveAssessor:
                     for n, p in enumerate(BODY_PART_NAMES)}
         events.append(RepetitionEnded(
             t_end, self._index, self._rep_start_t, t_end, percents["global"],
-            {p: percents[p] for p in BODY_PART_NAMES}, list(self._segment_results), error,
-            occluded))
+            {p: percents[p] for p in BODY_PART_NAMES}, segments, error, occluded))
         log.info("repetition %d: %.2f-%.2f s, %.0f %%%s", self._index, self._rep_start_t,
                  t_end, percents["global"], f", {error['label']}" if error else "")
         self._index += 1
@@ -419,12 +448,9 @@ class LiveAssessor:
         self._reset_repetition()
         return events
 
-    def _error(self, rows: np.ndarray) -> dict | None:
+    def _error(self, rows: np.ndarray, scored: Scored) -> dict | None:
         """The model's classifier on the repetition's frames (``assessment.recognise_error``,
         as offline), if it names an error confidently enough."""
-        j = self._ideal_index[rows]
-        scored = Scored(0, None, j, self.model.ideal_times[j], self._frame_scores[rows],
-                        self._frame_scores[rows].mean(axis=0))
         report = recognise_error(self.model, self._poses[rows], scored, self._advice,
                                  self.language)
         if report is None or report.label == UNKNOWN:
