@@ -91,8 +91,13 @@ def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
 
 def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
                     advice: AdviceBook, language: str) -> ErrorReport | None:
-    """The classifier's verdict: None when it sees a correct execution (or has no classifier)."""
+    """The classifier's verdict: None when it sees a correct execution, when the execution
+    scores as well as the worst held-out expert demo (``calibration.pass_score``: no advice
+    for an expert-like execution), or when the model has no classifier."""
     if model.classifier is None:
+        return None
+    if model.calibration.percent("global", scored.frame_scores[:, _GLOBAL]) >= \
+            model.calibration.pass_score:
         return None
     prediction = model.classifier.predict(model.deviation_features(poses, scored))
     if prediction.label == CORRECT:

@@ -7,7 +7,8 @@ calibrated on the other demos' held-out frames only. Demo k is scored by fold k;
 erroneous recording by every fold (the table shows the mean), so correct and erroneous
 recordings meet the same models and calibrations (as in the paper: trained on some
 executions, tested on others). Error labels are predicted by a classifier refitted without
-the recording at hand.
+the recording at hand, unless the recording scored as well as the worst held-out demo of the
+fold (then "correct", as ``assessment.recognise_error`` does).
 """
 
 from __future__ import annotations
@@ -96,7 +97,11 @@ def _percent(calibration: Calibration, frame_scores: np.ndarray) -> dict[str, fl
 
 
 def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
-                    x: np.ndarray) -> tuple[str, float]:
+                    x: np.ndarray, passed: bool) -> tuple[str, float]:
+    """Label of recording k by a classifier fitted without it; "correct" when its score
+    passed (as ``assessment.recognise_error`` does)."""
+    if passed:
+        return CORRECT, 1.0
     keep = [i for i in range(len(labels)) if i != k]
     if len({labels[i] for i in keep}) < 2:
         return "unknown", 0.0
@@ -122,13 +127,16 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
     folds = []
     for k in range(len(correct)):
         others = [s.frame_scores for i, s in enumerate(report.loo) if i != k]
-        folds.append(Calibration(np.concatenate(others), np.zeros((0, len(LEVELS))),
-                                 np.zeros((0, len(LEVELS)))))
+        fold = Calibration(np.concatenate(others), np.zeros((0, len(LEVELS))),
+                           np.zeros((0, len(LEVELS))))
+        fold.pass_score = min(fold.percent("global", f[:, 0]) for f in others)
+        folds.append(fold)
     rows, fold_scores = [], []
     for k, (name, _) in enumerate(correct):
         pct = _percent(folds[k], report.loo[k].frame_scores)
         predicted, confidence = _held_out_label(features, labels, n_err + k,
-                                                report.loo_features[k])
+                                                report.loo_features[k],
+                                                pct["global"] >= folds[k].pass_score)
         rows.append(Row(name, "correct", "", "", pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
     for k, (name, rec, error, part) in enumerate(errors):
@@ -136,7 +144,9 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
                     for core, cal in zip(report.loo_cores, folds)]
         fold_scores.append([p["global"] for p in per_fold])
         pct = {lv: float(np.mean([p[lv] for p in per_fold])) for lv in LEVELS}
-        predicted, confidence = _held_out_label(features, labels, k, report.error_features[k])
+        passed = np.mean([p["global"] >= cal.pass_score for p, cal in zip(per_fold, folds)])
+        predicted, confidence = _held_out_label(features, labels, k, report.error_features[k],
+                                                passed > 0.5)
         rows.append(Row(name, "error", error, part, pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
     worst_error_by_fold = np.max(fold_scores, axis=0) if fold_scores else np.array([])

@@ -82,6 +82,9 @@ class Calibration:
     loo_frames: np.ndarray  # (n_frames, len(LEVELS)) held-out expert frame log-likelihoods
     loo_scores: np.ndarray  # (n_demos, len(LEVELS)) their means per demo
     train_scores: np.ndarray  # (n_demos, len(LEVELS)) in-sample means per demo
+    # Global percent of the worst held-out expert demo: an execution scoring at least this
+    # is as good as an expert's, and gets no error advice (see assessment.recognise_error).
+    pass_score: float = float("inf")
 
     def __post_init__(self) -> None:
         self._sorted = np.sort(np.asarray(self.loo_frames, dtype=float), axis=0)
@@ -287,6 +290,8 @@ class ExerciseModel:
             loo_features.append(_classifier_features(held_out, trimmed[k], scored))
         calibration = Calibration(np.concatenate([s.frame_scores for s in loo]),
                                   np.array([s.scores for s in loo]), train)
+        calibration.pass_score = min(calibration.percent("global", s.frame_scores[:, 0])
+                                     for s in loo)
         ideal_values = segmentation.motion_values(core.ideal_means, pose_manifold(),
                                                   _window(window_seconds, correct[0]))
         # The ideal movement is smoother than any recording (no sensor jitter), so its key
@@ -359,6 +364,7 @@ class ExerciseModel:
                       calibration_train=self.calibration.train_scores)
         meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "exercise": self.exercise,
                 "levels": list(LEVELS), "pose_dim": POSE_DIM,
+                "pass_score": self.calibration.pass_score,
                 "motion_threshold": self.motion_threshold, "window_seconds": self.window_seconds,
                 "band": self.band,
                 "segments": {s: [[g.start, g.end, g.kind] for g in segs]
@@ -443,7 +449,8 @@ class ExerciseModel:
             raise ModelError(source, "no calibration frames", where="key 'calibration_frames'")
         calibration = Calibration(get("calibration_frames", (n_frames, len(LEVELS))),
                                   get("calibration_loo", (n_demos, len(LEVELS))),
-                                  get("calibration_train", (n_demos, len(LEVELS))))
+                                  get("calibration_train", (n_demos, len(LEVELS))),
+                                  float(meta["pass_score"]))
         classifier = None
         if meta.get("classifier") is not None:
             try:
