@@ -40,6 +40,9 @@ def test_public_attributes(small):
     assert len(model.calibration.loo_frames) == sum(len(s.times) for s in report.loo)
     assert model.classifier.classes_ == ["E1:left_arm", "E1:right_arm", "correct"]
     assert set(model.segments) == {"transitions", "transitions_and_holds"}
+    # The worst held-out demo's score: the level above which no error is reported.
+    worst = min(model.calibration.percent("global", s.frame_scores[:, 0]) for s in report.loo)
+    assert model.calibration.pass_score == pytest.approx(worst) and 0 < worst <= 100
 
 
 def test_held_out_demos_score_lower_than_in_sample(small):

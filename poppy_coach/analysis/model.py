@@ -8,7 +8,8 @@ Learning (``ExerciseModel.fit``):
  3. a Riemannian GMM over (t, pose) on R x (S^3 x R^3)^11 (``gmm``);
  4. GMR: the ideal movement, the mean pose and its covariance at each time step
     (``ideal_times``, ``ideal_means``, ``ideal_covariances``);
- 5. calibration of log-likelihood -> percent from leave-one-out scores (``Calibration``);
+ 5. calibration of log-likelihood -> percent from leave-one-out scores, and the score of
+    the worst held-out demo, above which no error is reported (``Calibration``);
  6. the key frames of the ideal movement for both segmentations (``segments``);
  7. the error classifier on tangent-space deviations (``classifier``), when erroneous
     recordings are given.
@@ -292,12 +293,11 @@ class ExerciseModel:
                                   np.array([s.scores for s in loo]), train)
         calibration.pass_score = min(calibration.percent("global", s.frame_scores[:, 0])
                                      for s in loo)
-        ideal_values = segmentation.motion_values(core.ideal_means, pose_manifold(),
-                                                  _window(window_seconds, correct[0]))
         # The ideal movement is smoother than any recording (no sensor jitter), so its key
         # frames come from its own Otsu threshold.
-        ideal_threshold = segmentation.otsu_threshold(ideal_values)
         window = _window(window_seconds, correct[0])
+        ideal_values = segmentation.motion_values(core.ideal_means, pose_manifold(), window)
+        ideal_threshold = segmentation.otsu_threshold(ideal_values)
         segments = {s: segmentation.segments(ideal_values, ideal_threshold, s, window)
                     for s in segmentation.STRATEGIES}
         model = cls(exercise, core.gmm, core.ideal_times, core.ideal_means,
@@ -313,7 +313,7 @@ class ExerciseModel:
                 np.array(error_features + loo_features),
                 error_labels + [CORRECT] * len(loo_features))
         log.debug("%s: %d components, held-out demo scores %s", exercise,
-                 core.gmm.n_components_, np.round(calibration.loo_scores[:, 0], 1))
+                  core.gmm.n_components_, np.round(calibration.loo_scores[:, 0], 1))
         return model, FitReport(loo, loo_cores, loo_features, error_features, error_labels)
 
     # -- scoring ------------------------------------------------------------------------------
