@@ -141,7 +141,8 @@ def _learn(args: argparse.Namespace) -> int:
             print(f"    {Path(path).name}: " + "; ".join(
                 f"{lv} {t:.1f} -> {h:.1f}" for lv, t, h in zip(LEVELS, train, loo)))
         print(f"  calibration frames: {len(cal.loo_frames)} held-out expert frames; "
-              f"100 % from their median, 10 % at their 5th percentile")
+              f"100 % from their median, 10 % at their 5th percentile; no error advice "
+              f"from {cal.pass_score:.0f} % (the worst held-out demo)")
         if model.classifier is not None:
             clf = model.classifier
             print(f"  classifier: {', '.join(clf.classes_)}; leave-one-out accuracy "
