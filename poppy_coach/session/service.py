@@ -108,6 +108,7 @@ class CoachService:
                            on_warning=self._on_motor_warning,
                            on_stop=lambda reason: self.runner.post(SafetyStop(reason)))
         self._closers.append(("robot", robot.close))
+        robot.rest()  # idle, the robot rests (gently, from wherever the motors are)
         return robot
 
     def _on_motor_warning(self, motor: str, temperature: float) -> None:
