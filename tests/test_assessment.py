@@ -163,3 +163,23 @@ def test_cli_bad_index_names_file_and_row(tmp_path):
                                         "x.txt,CTK,wrong,,\n")
     done = _cli("learn", "--index", tmp_path / "index.csv")
     assert done.returncode == 2 and "row 2" in done.stderr
+
+
+def test_derived_orientations_are_scored_on_positions(model_file):
+    """A position-only source (orientations derived: Kinect's bone axes, not its twist) is
+    scored on the positions, with their own calibration, and gets no error advice."""
+    from poppy_coach.analysis.orientation import derive_orientations
+    from poppy_coach.analysis.skeleton import Recording
+
+    model = ExerciseModel.load(model_file)
+
+    def derived(name):
+        rec = read_recording(KERAAL / name)
+        return Recording(rec.timestamps, rec.positions, derive_orientations(rec.positions),
+                         rec.tracking, rec.source, orientations_derived=True)
+
+    good = assess(model, derived("G3-CTK-C-1.txt.gz"))
+    bad = assess(model, derived("G3-CTK-E1B2-0.txt.gz"))
+    assert good.global_score > 80 > bad.global_score
+    assert bad.body_parts["right_arm"] < bad.body_parts["left_arm"]
+    assert good.error is None and bad.error is None

@@ -82,7 +82,8 @@ def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
             frames = np.unique(i[(j >= seg.start) & (j < seg.end)])
             if not len(frames):
                 continue
-            score = model.calibration.percent("global", scored.frame_scores[frames, _GLOBAL])
+            score = model.calibration_for(scored).percent(
+                "global", scored.frame_scores[frames, _GLOBAL])
             out.append(SegmentScore(int(frames[0]) + scored.start,
                                     int(frames[-1]) + 1 + scored.start, score, strategy,
                                     seg.kind))
@@ -93,11 +94,12 @@ def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
                     advice: AdviceBook, language: str) -> ErrorReport | None:
     """The classifier's verdict: None when it sees a correct execution, when the execution
     scores as well as the worst held-out expert demo (``calibration.pass_score``: no advice
-    for an expert-like execution), or when the model has no classifier."""
-    if model.classifier is None:
-        return None
-    if model.calibration.percent("global", scored.frame_scores[:, _GLOBAL]) >= \
-            model.calibration.pass_score:
+    for an expert-like execution), when the model has no classifier, or when the recording
+    was scored on positions only (derived orientations)."""
+    if model.classifier is None or scored.positions_only:
+        return None  # the classifier reads orientations too: none for derived ones
+    calibration = model.calibration_for(scored)
+    if calibration.percent("global", scored.frame_scores[:, _GLOBAL]) >= calibration.pass_score:
         return None
     prediction = model.classifier.predict(model.deviation_features(poses, scored))
     if prediction.label == CORRECT:
@@ -113,7 +115,7 @@ def assess(model: ExerciseModel, recording: Recording, language: str = "en",
            advice: AdviceBook | None = None) -> Assessment:
     """Assess one recording; ``advice`` defaults to the package's dictionary."""
     poses, scored = model.score(recording)
-    percent = model.percent(scored.frame_scores)
+    percent = model.percent(scored.frame_scores, scored.positions_only)
     error = recognise_error(model, poses, scored, advice or default_advice(), language)
     return Assessment(recording.source, model.exercise, percent["global"],
                       {p: percent[p] for p in BODY_PART_NAMES}, segment_scores(model, scored),

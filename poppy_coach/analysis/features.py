@@ -141,6 +141,13 @@ def joint_factors(joints: tuple[Joint, ...], with_time: bool = True) -> tuple[in
     return tuple(out)
 
 
+def position_factors(joints: tuple[Joint, ...] = FEATURE_JOINTS,
+                     with_time: bool = True) -> tuple[int, ...]:
+    """Factor indices of the positions of ``joints`` only (time first if asked): the part of
+    a pose that a position-only source (derived orientations) measures."""
+    return ((0,) if with_time else ()) + joint_factors(joints, with_time)[1::2]
+
+
 def body_part_factors(part: str, with_time: bool = True) -> tuple[int, ...]:
     """Factor indices of a body part (``BODY_PARTS`` key); time (factor 0) first if asked."""
     return ((0,) if with_time else ()) + joint_factors(BODY_PARTS[part], with_time)

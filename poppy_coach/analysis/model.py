@@ -37,12 +37,12 @@ import numpy as np
 
 from poppy_coach.analysis import dtw, segmentation
 from poppy_coach.analysis.classifier import CORRECT, ErrorClassifier, make_label
-from poppy_coach.analysis.features import (BODY_PART_NAMES, POSE_DIM, body_part_factors,
-                                           pose_manifold, recording_features,
-                                           time_pose_manifold, with_time)
+from poppy_coach.analysis.features import (BODY_PART_NAMES, FEATURE_JOINTS, POSE_DIM,
+                                           body_part_factors, pose_manifold, position_factors,
+                                           recording_features, time_pose_manifold, with_time)
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.gmr import gmr
-from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.analysis.skeleton import BODY_PARTS, Recording
 from poppy_coach.errors import ModelError
 from poppy_coach.fileio import atomic_write_bytes
 
@@ -59,8 +59,11 @@ DEFAULT_WINDOW_SECONDS = 0.5  # motion-value window W (10 frames at Kinect v2's 
 log = logging.getLogger(__name__)
 
 
-def level_factors(level: str) -> tuple[int, ...] | None:
-    """Factors of the time-pose manifold scored at a level (None: all of them)."""
+def level_factors(level: str, positions_only: bool = False) -> tuple[int, ...] | None:
+    """Factors of the time-pose manifold scored at a level (None: all of them); with
+    ``positions_only``, time and the level's joint positions."""
+    if positions_only:
+        return position_factors(FEATURE_JOINTS if level == "global" else BODY_PARTS[level])
     return None if level == "global" else body_part_factors(level)
 
 
@@ -127,6 +130,7 @@ class Scored:
         times: (T',) the time (0..1) of those steps.
         frame_scores: (T', len(LEVELS)) per-frame log-likelihoods.
         scores: (len(LEVELS),) their means.
+        positions_only: scored on the joint positions only (orientations derived).
     """
 
     start: int
@@ -135,6 +139,7 @@ class Scored:
     times: np.ndarray
     frame_scores: np.ndarray
     scores: np.ndarray
+    positions_only: bool = False
 
 
 @dataclass
@@ -178,11 +183,12 @@ def _fit_core(demos: list[np.ndarray], n_components: int | None, reg_covar: floa
 
 
 def frame_log_likelihood(gmm: RiemannianGMM, times: np.ndarray, poses: np.ndarray,
-                         level: str = "global") -> np.ndarray:
+                         level: str = "global", positions_only: bool = False) -> np.ndarray:
     """log p(t, pose) of one frame ((), (POSE_DIM,)) or of frames ((T,), (T, POSE_DIM)),
-    over all joints or marginally over one body part's (``level``)."""
+    over all joints or marginally over one body part's (``level``); with
+    ``positions_only``, marginally over time and the positions."""
     points = with_time(times, poses)
-    factors = level_factors(level)
+    factors = level_factors(level, positions_only)
     if factors is not None:
         points = points[..., time_pose_manifold().sub_manifold(factors)[1]]
     return gmm.score_samples(points, factors)
@@ -194,13 +200,27 @@ def deviation(poses: np.ndarray, ideal_poses: np.ndarray) -> np.ndarray:
     return pose_manifold().log(poses, ideal_poses)
 
 
-def _score(core: CoreFit, poses: np.ndarray, start: int, band: float) -> Scored:
+def _score(core: CoreFit, poses: np.ndarray, start: int, band: float,
+           positions_only: bool = False) -> Scored:
     x = poses[start:]
-    alignment = dtw.align(x, core.ideal_means, pose_manifold(), band)
+    if positions_only:
+        manifold, amb, _ = pose_manifold().sub_manifold(position_factors(with_time=False))
+        alignment = dtw.align(x[:, amb], core.ideal_means[:, amb], manifold, band)
+    else:
+        alignment = dtw.align(x, core.ideal_means, pose_manifold(), band)
     j = alignment.index_of_x(len(x))
     t = core.ideal_times[j]
-    frame = np.stack([frame_log_likelihood(core.gmm, t, x, lv) for lv in LEVELS], axis=1)
-    return Scored(start, alignment, j, t, frame, frame.mean(axis=0))
+    frame = np.stack([frame_log_likelihood(core.gmm, t, x, lv, positions_only)
+                      for lv in LEVELS], axis=1)
+    return Scored(start, alignment, j, t, frame, frame.mean(axis=0), positions_only)
+
+
+def _calibration(loo: list[Scored], train: np.ndarray) -> Calibration:
+    calibration = Calibration(np.concatenate([s.frame_scores for s in loo]),
+                              np.array([s.scores for s in loo]), train)
+    calibration.pass_score = min(calibration.percent("global", s.frame_scores[:, 0])
+                                 for s in loo)
+    return calibration
 
 
 CLASSIFIER_PHASES = 4  # the deviation is averaged over each quarter of the ideal movement
@@ -233,6 +253,8 @@ class ExerciseModel:
     segments: {strategy: [Segment]} key frames of the ideal movement, in ideal steps.
     band: DTW band (fraction of the longer sequence).
     meta: facts of the training (files, components, hyper-parameters), JSON-able.
+    position_calibration: Calibration of the position-only scores, for recordings whose
+        orientations were derived from positions (their twist about the bone is unknown).
     Feature function: ``features(recording)``; per frame ``pose_features``.
     """
 
@@ -248,6 +270,7 @@ class ExerciseModel:
     segments: dict[str, list[segmentation.Segment]]
     band: float = dtw.DEFAULT_BAND
     meta: dict = field(default_factory=dict)
+    position_calibration: Calibration | None = None
 
     # -- learning -----------------------------------------------------------------------------
 
@@ -282,17 +305,16 @@ class ExerciseModel:
         trimmed = [x[s:] for x, s in zip(demos, starts)]
         core = _fit_core(trimmed, n_components, reg_covar, band)
         train = np.array([_score(core, x, 0, band).scores for x in trimmed])
-        loo, loo_cores, loo_features = [], [], []
+        train_positions = np.array([_score(core, x, 0, band, True).scores for x in trimmed])
+        loo, loo_positions, loo_cores, loo_features = [], [], [], []
         for k in range(len(trimmed)):
             held_out = _fit_core(trimmed[:k] + trimmed[k + 1:], n_components, reg_covar, band)
             scored = _score(held_out, trimmed[k], 0, band)
             loo.append(scored)
+            loo_positions.append(_score(held_out, trimmed[k], 0, band, True))
             loo_cores.append(held_out)
             loo_features.append(_classifier_features(held_out, trimmed[k], scored))
-        calibration = Calibration(np.concatenate([s.frame_scores for s in loo]),
-                                  np.array([s.scores for s in loo]), train)
-        calibration.pass_score = min(calibration.percent("global", s.frame_scores[:, 0])
-                                     for s in loo)
+        calibration = _calibration(loo, train)
         # The ideal movement is smoother than any recording (no sensor jitter), so its key
         # frames come from its own Otsu threshold.
         window = _window(window_seconds, correct[0])
@@ -305,7 +327,8 @@ class ExerciseModel:
                     segments, band,
                     meta={"n_components": int(core.gmm.n_components_), "reg_covar": reg_covar,
                           "correct": [r.source for r in correct],
-                          "errors": [r.source for r, _, _ in errors]})
+                          "errors": [r.source for r, _, _ in errors]},
+                    position_calibration=_calibration(loo_positions, train_positions))
         error_features = [model.classifier_features(r) for r, _, _ in errors]
         error_labels = [make_label(e, p) for _, e, p in errors]
         if errors:
@@ -336,14 +359,21 @@ class ExerciseModel:
         return self.score_with(self.core, recording)
 
     def score_with(self, core: CoreFit, recording: Recording) -> tuple[np.ndarray, Scored]:
-        """``score`` with another fit's GMM and ideal movement (the evaluation's folds)."""
+        """``score`` with another fit's GMM and ideal movement (the evaluation's folds).
+        A recording with derived orientations is scored on its positions only."""
         poses = features(recording)
-        return poses, _score(core, poses, self.start_frame(recording, poses), self.band)
+        return poses, _score(core, poses, self.start_frame(recording, poses), self.band,
+                             recording.orientations_derived)
 
-    def percent(self, frame_scores: np.ndarray) -> dict[str, float]:
+    def calibration_for(self, scored: Scored) -> Calibration:
+        """The calibration of the kind of scores (all factors, or positions only)."""
+        return self.position_calibration if scored.positions_only else self.calibration
+
+    def percent(self, frame_scores: np.ndarray, positions_only: bool = False
+                ) -> dict[str, float]:
         """Per-frame level scores (T, len(LEVELS)) -> {level: percent}."""
-        return {lv: self.calibration.percent(lv, frame_scores[:, k])
-                for k, lv in enumerate(LEVELS)}
+        cal = self.position_calibration if positions_only else self.calibration
+        return {lv: cal.percent(lv, frame_scores[:, k]) for k, lv in enumerate(LEVELS)}
 
     def deviation_features(self, poses: np.ndarray, scored: Scored) -> np.ndarray:
         """The classifier's input for a scored pose sequence: its mean tangent deviation."""
@@ -361,10 +391,14 @@ class ExerciseModel:
                       ideal_covariances=self.ideal_covariances,
                       calibration_frames=self.calibration.loo_frames,
                       calibration_loo=self.calibration.loo_scores,
-                      calibration_train=self.calibration.train_scores)
+                      calibration_train=self.calibration.train_scores,
+                      position_calibration_frames=self.position_calibration.loo_frames,
+                      position_calibration_loo=self.position_calibration.loo_scores,
+                      position_calibration_train=self.position_calibration.train_scores)
         meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "exercise": self.exercise,
                 "levels": list(LEVELS), "pose_dim": POSE_DIM,
                 "pass_score": self.calibration.pass_score,
+                "position_pass_score": self.position_calibration.pass_score,
                 "motion_threshold": self.motion_threshold, "window_seconds": self.window_seconds,
                 "band": self.band,
                 "segments": {s: [[g.start, g.end, g.kind] for g in segs]
@@ -443,14 +477,15 @@ class ExerciseModel:
         times = get("ideal_times", (n_steps,))
         means = get("ideal_means", (n_steps, POSE_DIM))
         covs = get("ideal_covariances", (n_steps, tangent, tangent))
-        n_demos = arrays.get("calibration_loo", np.zeros((0, 0))).shape[0]
-        n_frames = arrays.get("calibration_frames", np.zeros((0, 0))).shape[0]
-        if n_frames == 0:
-            raise ModelError(source, "no calibration frames", where="key 'calibration_frames'")
-        calibration = Calibration(get("calibration_frames", (n_frames, len(LEVELS))),
-                                  get("calibration_loo", (n_demos, len(LEVELS))),
-                                  get("calibration_train", (n_demos, len(LEVELS))),
-                                  float(meta["pass_score"]))
+        def calibration(prefix: str, pass_key: str) -> Calibration:
+            n_demos = arrays.get(f"{prefix}_loo", np.zeros((0, 0))).shape[0]
+            n_frames = arrays.get(f"{prefix}_frames", np.zeros((0, 0))).shape[0]
+            if n_frames == 0:
+                raise ModelError(source, "no calibration frames", where=f"key '{prefix}_frames'")
+            return Calibration(get(f"{prefix}_frames", (n_frames, len(LEVELS))),
+                               get(f"{prefix}_loo", (n_demos, len(LEVELS))),
+                               get(f"{prefix}_train", (n_demos, len(LEVELS))),
+                               float(meta[pass_key]))
         classifier = None
         if meta.get("classifier") is not None:
             try:
@@ -461,9 +496,11 @@ class ExerciseModel:
                 raise ModelError(source, f"classifier: {e}", where="keys 'clf_*'") from None
         segments = {s: [segmentation.Segment(int(a), int(b), str(k)) for a, b, k in
                         meta["segments"][s]] for s in segmentation.STRATEGIES}
-        return cls(str(meta["exercise"]), gmm, times, means, covs, calibration, classifier,
+        return cls(str(meta["exercise"]), gmm, times, means, covs,
+                   calibration("calibration", "pass_score"), classifier,
                    float(meta["motion_threshold"]), float(meta["window_seconds"]), segments,
-                   float(meta["band"]), dict(meta.get("training") or {}))
+                   float(meta["band"]), dict(meta.get("training") or {}),
+                   calibration("position_calibration", "position_pass_score"))
 
 
 def _window(window_seconds: float, recording: Recording) -> int:
