@@ -14,7 +14,7 @@ from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, Repetition
                                        SegmentBoundary, SegmentScored)
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.skeleton import BODY_PARTS, Tracking
-from poppy_coach.errors import RecordingError
+from poppy_coach.errors import ModelError, RecordingError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
 
 KERAAL = SHARED_DATA_DIR / "keraal"
@@ -37,9 +37,9 @@ def model_for(exercise: str) -> ExerciseModel:
     live and the offline assessments below always use the same model)."""
     if exercise not in _MODELS:
         path = MODELS_DIR / f"{exercise}.npz"
-        if path.is_file():
+        try:
             _MODELS[exercise] = ExerciseModel.load(path)
-        else:
+        except ModelError:  # absent, or from another version of the model code
             rows = [r for r in ROWS if r["exercise"] == exercise]
             _MODELS[exercise] = ExerciseModel.fit(
                 exercise, [read(r) for r in rows if r["label"] == "correct"],

@@ -170,27 +170,40 @@ class WindowMean:
         return _s3_log_of_products(r.reshape(len(q), self._n_joints, 4))
 
     def mean(self, points: np.ndarray, start: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
+        return self.mean_and_distances(points, start, tol, max_iter)[0]
+
+    def mean_and_distances(self, points: np.ndarray, start: np.ndarray, tol: float,
+                           max_iter: int) -> tuple[np.ndarray, np.ndarray]:
+        """(Karcher mean, (W,) distances of the points to it); the distances come from the
+        last iteration's tangent vectors, at the mean returned."""
         lay = self.layout
         q = points[:, self._q_flat]
-        e_mean = points[:, lay.e_amb].mean(axis=0)  # the Euclidean factors' mean, exactly
+        e = points[:, lay.e_amb]
+        e_mean = e.mean(axis=0)  # the Euclidean factors' mean, exactly
+        e2 = np.einsum("we,we->w", e - e_mean, e - e_mean)
         mu_q = start[lay.q_amb].copy()
-        mu_e = start[lay.e_amb].copy()
+        ue = e_mean - start[lay.e_amb]
+        logs = None
         for _ in range(max_iter):
-            uq = self._logs(q, mu_q).mean(axis=0)  # (J, 3)
-            ue = e_mean - mu_e
+            logs = self._logs(q, mu_q)  # (W, J, 3)
+            uq = logs.mean(axis=0)  # (J, 3)
             if float(np.einsum("ji,ji->", uq, uq) + ue @ ue) < tol:
                 break
+            ue = np.zeros_like(ue)  # the Euclidean part is at its mean after one step
             theta = np.sqrt(np.einsum("ji,ji->j", uq, uq))
             self._expo[:, 0] = np.cos(theta)
             self._expo[:, 1:] = uq * np.divide(np.sin(theta), theta, out=np.ones_like(theta),
                                                where=theta > 1e-12)[:, None]
             mu_q = (self._expo.reshape(1, -1) @ self._left.set(mu_q.ravel())).reshape(-1, 4)
             mu_q /= np.sqrt(np.einsum("ja,ja->j", mu_q, mu_q))[:, None]
-            mu_e = e_mean
+            logs = None
+        # The Euclidean part is e_mean (when the loop stops at once, the start is within tol).
         mean = np.empty_like(start)
         mean[lay.q_amb] = mu_q
-        mean[lay.e_amb] = mu_e
-        return mean
+        mean[lay.e_amb] = e_mean
+        if logs is None:  # max_iter reached: the tangent vectors are not at the mean
+            return mean, self.dist(points, mean)
+        return mean, np.sqrt(np.einsum("wji,wji->w", logs, logs) + e2)
 
     def dist(self, points: np.ndarray, base: np.ndarray) -> np.ndarray:
         """(W,) geodesic distances of points (W, ambient) to one base."""

@@ -9,10 +9,11 @@ Per frame, at a cost that does not depend on how long the stream has run:
  3. the motion value of the last W frames (``repetitions.OnlineMotionValue``, the same value
     as ``segmentation.motion_values``) feeds ``repetitions.RepetitionFinder``;
  4. during a repetition: the frame's geodesic distances to the M ideal poses (one cost row,
-    O(M)); online DTW in a band of that row (``online_dtw.OnlineDTW``); the frame's GMM
-    log-likelihoods log p(pose | t) at its aligned ideal time, global and per body part;
+    O(M)); online DTW in a band of that row (``online_dtw.OnlineDTW``);
  5. when the aligned ideal time enters the next of the model's segments (``model.segments``,
-    key frames of the ideal movement): SegmentScored for the one left, SegmentBoundary.
+    key frames of the ideal movement): the segment left is scored (its frames' GMM
+    log-likelihoods log p(pose | t) at their aligned ideal times, in one batch), then
+    SegmentScored and SegmentBoundary.
 
 At the end of a repetition, both of its ends are known: its cost rows are aligned again by
 the offline DTW (closed ends, the model's band), its frames rescored at those ideal times,
@@ -49,6 +50,7 @@ log = logging.getLogger(__name__)
 
 _RATE_FRAMES = 5  # frames whose timestamps give the frame rate (hence the window W)
 _BODY_FRAMES = 300  # frames kept for the running spine length and facing
+_CATCH_UP = 2  # frames aligned per push while a repetition's first frames are caught up
 _MIN_KEPT = 0.25  # a level keeps its occluded frames when fewer than this share is clean
 
 
@@ -162,6 +164,7 @@ class LiveAssessor:
         self._distances = PoseDistances(pose_manifold(), ideal)
         self._scorer = FrameScorer(model.gmm, {lv: (None if lv == "global" else
                                                     body_part_factors(lv)) for lv in LEVELS})
+        self._segment_scorer = FrameScorer(model.gmm, {"global": None})
         # log p(t) of each ideal step: frame scores are log p(pose | t), as
         # model.frame_log_likelihood takes them.
         self._log_p_time = model.gmm.score_samples(model.ideal_times[:, None], (0,))
@@ -220,18 +223,22 @@ class LiveAssessor:
             self._start_motion()
             events = []
             for j in range(i - len(self._t0_frames) + 1, i + 1):
-                events += self._step(j, self._motion.push(self._poses[j % self._ring]))
+                self._motion.add(self._poses[j % self._ring])
+                events += self._step(j, self._motion.value)
             self._t0_frames = []
             return events
-        return self._step(i, self._motion.push(pose))
+        self._motion.add(pose)
+        # The motion value is computed only when the repetition finder needs it.
+        return self._step(i, self._motion.value)
 
     def finish(self) -> list[LiveEvent]:
         """The stream ended: end (score) the repetition in progress if it got far enough."""
         if self._finder is None or not self._finder.active:
             return []
         last = self._frame - 1
-        return self._apply(self._finder.finish(last, self._dtw.progress, self._match_progress),
-                           last)
+        events = self._catch_up(last, limit=None)
+        return events + self._apply(
+            self._finder.finish(last, self._dtw.progress, self._match_progress), last)
 
     # -- per frame -------------------------------------------------------------------------------
 
@@ -288,11 +295,11 @@ class LiveAssessor:
             min_progress=self._min_progress,
             rest_frames=2 * window if self._rest_frames is None else self._rest_frames)
 
-    def _step(self, i: int, motion: float) -> list[LiveEvent]:
+    def _step(self, i: int, motion) -> list[LiveEvent]:
         events: list[LiveEvent] = []
         if self._finder.active:
-            events += self._align(i)
-            end_distance = float(self._cost_rows[i % self._ring, -1])
+            events += self._catch_up(i)
+            end_distance = float(self._cost_rows[self._rep_last % self._ring, -1])
             boundaries = self._finder.push(i, motion, self._dtw.progress, end_distance,
                                            self._match_progress)
         else:
@@ -334,10 +341,7 @@ class LiveAssessor:
         self._cost_rows[k] = self._distances.row(pose)
         self._aligning = i
         j = self._dtw.push(pose)
-        t_ideal = self.model.ideal_times[j]
         self._ideal_index[k] = j
-        scores = self._scorer(np.concatenate([[t_ideal], pose]))
-        self._frame_scores[k] = [scores[lv] - self._log_p_time[j] for lv in LEVELS]
         self._rep_last = i
         events: list[LiveEvent] = []
         self._reached = max(self._reached, j)
@@ -356,6 +360,7 @@ class LiveAssessor:
         self._dtw.reset()
         self._rep_first = -1
         self._rep_last = -1
+        self._next_align = 0
         self._rep_start_t = 0.0
         self._reached = 0
         self._segment = 0
@@ -368,9 +373,19 @@ class LiveAssessor:
         self._rep_first = start
         self._rep_start_t = float(self._times[start % self._ring])
         self._segment_first = start
-        events: list[LiveEvent] = [RepetitionStarted(self._rep_start_t, self._index)]
-        for j in range(start, now + 1):
-            events += self._align(j)
+        self._next_align = start
+        return [RepetitionStarted(self._rep_start_t, self._index)] + self._catch_up(now)
+
+    def _catch_up(self, i: int, limit: int | None = _CATCH_UP) -> list[LiveEvent]:
+        """Align the repetition's frames up to frame i, at most ``limit`` of them now: the
+        frames before a detected start (and after a back-to-back end) are aligned a few
+        per push, so that no push pays for all of them at once."""
+        events: list[LiveEvent] = []
+        n = 0
+        while self._next_align <= i and (limit is None or n < limit):
+            events += self._align(self._next_align)
+            self._next_align += 1
+            n += 1
         return events
 
     def _rows(self, first: int, last: int) -> np.ndarray:
@@ -392,6 +407,10 @@ class LiveAssessor:
         if last < first:
             return []
         rows = self._rows(first, last)
+        # Scored here, a segment's frames at once, at their online aligned times.
+        j = self._ideal_index[rows]
+        points = np.concatenate([self.model.ideal_times[j][:, None], self._poses[rows]], axis=1)
+        self._frame_scores[rows, 0] = self._segment_scorer.batch(points)[:, 0] - self._log_p_time[j]
         score = self._level_percent(rows, 0)
         result = {"index": self._segment, "kind": self.segments[self._segment].kind,
                   "start": float(self._times[first % self._ring]),
@@ -419,12 +438,13 @@ class LiveAssessor:
 
     def _end(self, end: int) -> list[LiveEvent]:
         first = self._rep_first
+        events = self._catch_up(end, limit=None)
         end = min(end, self._rep_last)
         rows = self._rows(first, end)
         if end - first + 1 < self._min_frames:
-            return self._abandon(end)
+            return events + self._abandon(end)
         t_end = float(self._times[end % self._ring])
-        events = self._close_segment(end, t_end)
+        events += self._close_segment(end, t_end)
         scored = self._final_alignment(rows)
         percents = {lv: self._level_percent(rows, n) for n, lv in enumerate(LEVELS)}
         error = self._error(rows, scored)

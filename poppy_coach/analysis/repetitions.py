@@ -55,18 +55,29 @@ class OnlineMotionValue:
         self._count = 0
 
     def push(self, pose: np.ndarray) -> float:
-        w = self.window
-        self._buffer[self._count % w] = pose
+        """Add a pose; the motion value of the window ending with it."""
+        self.add(pose)
+        return self.value()
+
+    def add(self, pose: np.ndarray) -> None:
+        """Add a pose without computing the value (computed later by ``value`` if needed:
+        it depends only on the window's poses)."""
+        self._buffer[self._count % self.window] = pose
         self._count += 1
+
+    def value(self) -> float:
+        """The motion value of the window ending with the last pose added."""
+        w = self.window
         n = self._count
-        if n == 1:
+        if n <= 1:
             return 0.0
         if n < w:  # only at the start of a stream: the general (slower) implementation
             poses = self._buffer[:n]
             return float(np.std(self.manifold.dist(poses, self.manifold.karcher_mean(poses))))
         poses = self._buffer
-        mean = self._fast.mean(poses, poses[(n - w + w // 2) % w], _KARCHER_TOL, _KARCHER_STEPS)
-        return float(np.std(self._fast.dist(poses, mean)))
+        _, distances = self._fast.mean_and_distances(poses, poses[(n - w + w // 2) % w],
+                                                     _KARCHER_TOL, _KARCHER_STEPS)
+        return float(np.std(distances))
 
 
 @dataclass(frozen=True)
@@ -122,17 +133,20 @@ class RepetitionFinder:
         self._nearest = np.inf
         self._nearest_frame = -1
 
-    def push(self, frame: int, motion: float, progress: float = 0.0,
+    def push(self, frame: int, motion: float | Callable[[], float], progress: float = 0.0,
              end_distance: float = np.inf,
              match_progress: Callable[[], float] | None = None) -> list[RepetitionBoundary]:
-        """One frame: its index, motion value, and, while a repetition is active, the
-        alignment's progress (0..1), the pose's distance to the ideal final pose and,
-        optionally, a function giving the progress of the ideal pose that best matches the
-        current pose, ahead of the alignment (asked only when the patient has rested
-        ``rest_frames`` near the final pose while the alignment lags: a poorly done
-        movement loses the alignment, and resting in the final pose still ends it)."""
-        moving = motion > self.threshold
+        """One frame: its index, its motion value (or a function computing it, called only
+        when it matters: waiting for a start, or near the end of a repetition), and, while a
+        repetition is active, the alignment's progress (0..1), the pose's distance to the
+        ideal final pose and, optionally, a function giving the progress of the ideal pose
+        that best matches the current pose, ahead of the alignment (asked only when the
+        patient has rested ``rest_frames`` near the final pose while the alignment lags: a
+        poorly done movement loses the alignment, and resting in the final pose still ends
+        it)."""
+        value = motion if callable(motion) else (lambda: motion)
         if not self.active:
+            moving = value() > self.threshold
             events = []
             if moving and not self._was_moving:
                 start = max(self._earliest, frame - self.start_margin)
@@ -140,17 +154,21 @@ class RepetitionFinder:
                 events.append(RepetitionBoundary("start", start))
             self._was_moving = moving
             return events
-        self._was_moving = moving
-        self._still = 0 if moving else self._still + 1
         if frame - self.start + 1 > self.max_frames:
             return self._close("abandon", frame)
         if progress < self.min_progress:
             # The alignment lags, but the patient rests near the final pose, and that pose
             # is where the ideal movement ends, not a posture of its middle.
-            if (self._still == self.rest_frames and end_distance < self.leave_distance
-                    and match_progress is not None and match_progress() >= self.min_progress):
+            if end_distance >= self.leave_distance:
+                self._still = 0
+                return []
+            self._still = 0 if value() > self.threshold else self._still + 1
+            if (self._still >= self.rest_frames and match_progress is not None
+                    and match_progress() >= self.min_progress):
                 return self._close("end", frame)
             return []
+        moving = value() > self.threshold
+        self._still = 0 if moving else self._still + 1
         if self._still >= self.rest_frames:
             return self._close("end", frame)
         if end_distance < self._nearest:
