@@ -242,7 +242,7 @@ def follow_watching(service: ServiceProcess, watching: threading.Event) -> threa
         i = 0
         while service.process.poll() is None:
             try:
-                i = service.wait_log(r"coach: state state=", 1.0, i) + 1
+                i = service.wait_log(r"coach: state=", 1.0, i) + 1
             except AssertionError:
                 continue
             if "state=watching" in service.lines[i - 1]:

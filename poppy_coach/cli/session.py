@@ -115,6 +115,8 @@ def _add_demo(commands: argparse._SubParsersAction) -> None:
                         help="play the robot and the patient this many times faster "
                              "(default: 4)")
     parser.add_argument("--language", choices=("en", "fr"), default="en")
+    parser.add_argument("--exercise", choices=("CTK", "ELK", "RTK"), default="CTK",
+                        help="the exercise (ELK and RTK need the shared KERAAL data)")
     parser.add_argument("--mute", action="store_true",
                         help="no WAV files: the sentences are only printed")
     parser.set_defaults(run=_run_demo)
@@ -130,7 +132,8 @@ def _run_demo(args: argparse.Namespace) -> int:
         for name in ("poppy_coach.voice", "poppy_coach.session.coach"):
             logging.getLogger(name).setLevel(logging.INFO)
 
-    result = run_demo(args.out, speed=args.speed, language=args.language, mute=args.mute)
+    result = run_demo(args.out, speed=args.speed, exercise=args.exercise,
+                      language=args.language, mute=args.mute)
     print("The robot said:")
     for sentence in result.said:
         print(f"  {sentence}")

@@ -559,10 +559,11 @@ class Coach:
 
     def _set(self, state: State, **fields: object) -> None:
         self.state = state
-        self._emit("state", state=state.value, **fields)
+        self._emit(f"state={state.value}", **fields)
 
     def _emit(self, what: str, **fields: object) -> None:
-        log.info("%s %s", what, " ".join(f"{k}={v}" for k, v in fields.items()))
+        """One log line per event (journald keeps them): ``what key=value ...``."""
+        log.info("%s", " ".join([what] + [f"{k}={v}" for k, v in fields.items()]))
 
     def _record(self, kind: str, **fields: object) -> None:
         if self._log is None:

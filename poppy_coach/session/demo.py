@@ -28,10 +28,11 @@ from poppy_coach.session.patient import SimulatedPatient
 
 log = logging.getLogger(__name__)
 
-# The patient's repetitions, in order: correct, left arm too low, right arm too low, correct,
-# correct (KERAAL group 3, participant 1; the files exist in shared/data and in tests/data).
+# The patient's repetitions, in order: correct, an error of the left arm, of the right arm,
+# correct, correct (KERAAL group 3, participant 1).
 DEMO_REPETITIONS = {
-    "CTK": ("G3-CTK-C-0", "G3-CTK-E1B1-0", "G3-CTK-E1B2-0", "G3-CTK-C-1", "G3-CTK-C-2"),
+    ex: tuple(f"G3-{ex}-{kind}" for kind in ("C-0", "E1B1-0", "E1B2-0", "C-1", "C-2"))
+    for ex in ("CTK", "ELK", "RTK")  # ELK and RTK need shared/data; tests/data has CTK
 }
 FALLBACK_DIR = PROJECT_DIR / "tests" / "data" / "keraal"
 
