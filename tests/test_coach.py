@@ -581,6 +581,19 @@ def test_runner_serialises_inputs_and_survives_a_failing_part():
     assert rig.records_of("session_end")[0]["reason"] == "error" and rig.robot.calls[-1] == "stop"
 
 
+def test_a_frame_the_assessor_rejects_is_dropped_and_counted():
+    from poppy_coach.errors import RecordingError
+    rig = Rig()
+    rig.to_watching()
+
+    def reject(*args):
+        raise RecordingError("frame", "NaN in positions")
+    rig.assessor.push = reject
+    rig.frame()
+    rig.frame()
+    assert rig.coach.bad_frames == 2 and rig.coach.state is State.WATCHING
+
+
 def test_runner_drops_frames_beyond_its_bound():
     runner = CoachRunner()
     runner.coach = Rig().coach

@@ -257,6 +257,7 @@ class Coach:
         self.clock = clock
         self.state = State.IDLE
         self.host_present = True
+        self.bad_frames = 0
         self._log: SessionLog | None = None
         self._assessor: Assessor | None = None
         self._remaining: list[ExercisePlan] = []
@@ -436,8 +437,14 @@ class Coach:
             self.voice.say_phrase("welcome_back")
             self._last_progress = self._last_seen
             self._set(State.WATCHING)
-        for event in self._assessor.push(frame.t, frame.positions, frame.orientations,
-                                         frame.tracking):
+        try:
+            events = self._assessor.push(frame.t, frame.positions, frame.orientations,
+                                         frame.tracking)
+        except InputError as e:  # a frame the assessor cannot use: dropped, counted
+            self.bad_frames += 1
+            (log.warning if self.bad_frames == 1 else log.debug)("frame dropped: %s", e)
+            return
+        for event in events:
             self._on_assessment(event)
             if self.state is not State.WATCHING:
                 break  # the exercise or the session ended: the rest of the events are moot
