@@ -3,7 +3,7 @@
 States and what moves between them (inputs are the small dataclasses below):
 
     IDLE --short press / remote start--> INTRODUCING (intro + standing instructions spoken)
-    IDLE --long press--> TEACHING --press--> IDLE (the taught move is saved)
+    IDLE --long press / remote teach--> TEACHING --press--> IDLE (the taught move saved)
     INTRODUCING --voice idle--> DEMONSTRATING (the robot plays the exercise, cues spoken)
     DEMONSTRATING --DemoDone--> WATCHING ("your turn"; frames go to the live assessor)
     WATCHING --repetition ended--> feedback; WATCHING again, DEMONSTRATING (replay),
@@ -266,7 +266,6 @@ class Coach:
         self._last_seen = 0.0
         self._last_progress = 0.0
         self._paused_since = 0.0
-        self._pause_reason = ""
         self._demo_id = 0
         self._started = 0.0
 
@@ -523,15 +522,14 @@ class Coach:
     def _pause(self, reason: str) -> None:
         self._progress.encourage_left = None
         self._paused_since = self.clock()
-        self._pause_reason = reason
         self._assessor.reset()  # the repetition in progress is lost, not half-scored
         self.voice.say_phrase(reason)
         self._set(State.PAUSED, reason=reason)
 
     def _end(self, reason: str, detail: str = "") -> None:
         """End the session from any state: motion stopped, summary spoken, records closed."""
-        was = self.state
-        if was is State.DEMONSTRATING or reason in ("stopped", "safety", "shutdown", "error"):
+        abrupt = reason in _ABRUPT_ENDS
+        if self.state is State.DEMONSTRATING or abrupt:
             self._demo_id += 1  # a late DemoDone of the stopped demonstration is ignored
             self.robot.stop()
         else:
@@ -540,7 +538,7 @@ class Coach:
             self._done.append(self._progress)
             self._progress = None
         scores = [s for p in self._done for s in p.scores]
-        if reason in ("stopped", "safety", "shutdown", "error"):
+        if abrupt:
             self.voice.cancel()  # what was still to be said no longer applies
         if reason != "completed":
             self.voice.say_phrase(f"session_{reason}")
@@ -590,6 +588,10 @@ class Coach:
             call(*args)
         except Exception:  # the network is never a reason to stop coaching
             log.exception("could not publish (%s)", args[0])
+
+
+# Ends that stop the motion at once and drop what was still to be said.
+_ABRUPT_ENDS = ("stopped", "safety", "shutdown", "error")
 
 
 @dataclass(frozen=True)
