@@ -428,3 +428,24 @@ def test_start_up_failures_exit_with_one_line(tmp_path):
     assert run.returncode == 1
     assert "start-up failed: could not open the robot" in run.stderr
     assert "Traceback" not in run.stderr
+
+
+def test_unit_file_and_install_script():
+    from poppy_coach.paths import PROJECT_DIR
+
+    unit = (PROJECT_DIR / "systemd" / "poppy-coach.service").read_text()
+    keys = dict(line.split("=", 1) for line in unit.splitlines()
+                if "=" in line and not line.startswith("#"))
+    assert keys["Type"] == "notify" and keys["Restart"] == "on-failure"
+    assert int(keys["WatchdogSec"]) > 0 and keys["User"] == "poppy-coach"
+    assert set(keys["SupplementaryGroups"].split()) == {"dialout", "gpio", "audio"}
+    assert keys["StandardError"] == "journal" and keys["RestartPreventExitStatus"] == "2"
+    assert keys["ExecStart"].startswith("/opt/poppy-coach/venv/bin/poppy-coach serve")
+    dry = subprocess.run(["bash", str(PROJECT_DIR / "scripts" / "install.sh"), "--dry-run"],
+                         capture_output=True, text=True, timeout=60)
+    assert dry.returncode == 0, dry.stderr
+    steps = dry.stdout
+    for group in ("dialout", "gpio", "audio"):
+        assert f"usermod -a -G {group} poppy-coach" in steps
+    assert "/opt/poppy-coach/venv/bin/pip install --quiet -e /opt/poppy-coach/src[" in steps
+    assert "/etc/systemd/system/poppy-coach.service" in steps
