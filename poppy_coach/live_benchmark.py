@@ -54,7 +54,9 @@ def one_core() -> str:
 
 @dataclass
 class FrameCostReport:
-    costs: np.ndarray  # seconds per push
+    costs: np.ndarray  # wall seconds per push
+    cpu: np.ndarray  # CPU seconds of this thread per push (what the push costs, whatever
+    #                  else the machine runs)
     repetitions: int
     expected: int
     rss_before_mb: float
@@ -63,23 +65,25 @@ class FrameCostReport:
     pinning: str
 
     def lines(self) -> list[str]:
-        us = self.costs * 1e6
+        us, cpu = self.costs * 1e6, self.cpu * 1e6
         return [
             f"frames: {len(us)} ({self.pinning}); repetitions found {self.repetitions} "
             f"of {self.expected} streamed",
-            f"push cost: median {np.median(us):.0f} us, p99 {np.percentile(us, 99):.0f} us, "
-            f"max {us.max():.0f} us; {len(us) / self.costs.sum():.0f} frames/s on one core",
+            f"push CPU time: median {np.median(cpu):.0f} us, p99 {np.percentile(cpu, 99):.0f} us, "
+            f"max {cpu.max():.0f} us; {len(cpu) / self.cpu.sum():.0f} frames/s on one core",
+            f"push wall time: median {np.median(us):.0f} us, p99 {np.percentile(us, 99):.0f} us, "
+            f"max {us.max():.0f} us (includes waiting for the CPU on a shared machine)",
             f"memory: process RSS {self.rss_before_mb:.1f} MB -> {self.rss_after_mb:.1f} MB; "
             f"assessor's arrays {self.assessor_kb:.0f} kB (fixed, whatever the stream length)",
         ]
 
 
 def frame_cost(model: ExerciseModel, recordings: list[Recording], passes: int = 3,
-               rest_seconds: float = 2.0) -> FrameCostReport:
-    pinning = one_core()
+               rest_seconds: float = 2.0, pin: bool = False) -> FrameCostReport:
+    pinning = one_core() if pin else "one thread, not pinned"
     before = rss_mb()
     assessor = LiveAssessor(model)
-    costs, reps, t = [], 0, 0.0
+    costs, cpu, reps, t = [], [], 0, 0.0
     for _ in range(passes):
         for rec in recordings:
             dt = 1.0 / rec.frame_rate
@@ -89,14 +93,15 @@ def frame_cost(model: ExerciseModel, recordings: list[Recording], passes: int = 
             frames += [(rec.duration + dt * (k + 1), rec.positions[-1], rec.orientations[-1],
                         rec.tracking[-1]) for k in range(still)]
             for ts, p, q, s in frames:
-                start = time.perf_counter()
+                start, start_cpu = time.perf_counter(), time.thread_time()
                 events = assessor.push(t + ts, p, q, s)
+                cpu.append(time.thread_time() - start_cpu)
                 costs.append(time.perf_counter() - start)
                 reps += sum(isinstance(e, RepetitionEnded) for e in events)
             t += rec.duration + dt * (still + 1)
     arrays = sum(v.nbytes for v in vars(assessor).values() if isinstance(v, np.ndarray))
-    return FrameCostReport(np.array(costs), reps, passes * len(recordings), before, rss_mb(),
-                           arrays / 1024, pinning)
+    return FrameCostReport(np.array(costs), np.array(cpu), reps, passes * len(recordings),
+                           before, rss_mb(), arrays / 1024, pinning)
 
 
 @dataclass

@@ -41,6 +41,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--index", type=Path, default=KERAAL_INDEX,
                    help="index CSV whose recordings of the model's exercise are streamed")
     p.add_argument("--passes", type=int, default=3, help="passes over the recordings")
+    p.add_argument("--pin", action="store_true", help="pin the process to one CPU")
     p.add_argument("--zenoh", action="store_true", help="also measure end to end over zenoh")
     p.add_argument("--rate", type=float, default=30.0, help="zenoh replay rate, frames/s")
     p.add_argument("--seconds", type=float, default=20.0, help="zenoh run length")
@@ -112,7 +113,7 @@ def _live_benchmark(args: argparse.Namespace) -> int:
     recordings = [read_recording(p) for p in paths]
     print(f"live assessor, model {args.model} ({model.exercise}), {len(recordings)} recordings "
           f"x {args.passes} passes, 2 s of rest between")
-    for line in frame_cost(model, recordings, args.passes).lines():
+    for line in frame_cost(model, recordings, args.passes, pin=args.pin).lines():
         print("  " + line)
     if args.zenoh:
         for line in end_to_end(model, paths[0], args.rate, args.seconds).lines():
