@@ -129,9 +129,8 @@ class CoachService:
         self.receiver.start()
         self._closers.append(("receiver", self.receiver.close))
         # One zenoh session per process, so that it listens on link.listen once: the
-        # receiver opens it, and the remote control and the results use it too. (Receiver
-        # has no public accessor for it; the receiver closes it.)
-        self.zenoh = self.receiver._session
+        # receiver opens it (and closes it); the remote control and the results use it too.
+        self.zenoh = self.receiver.session
         if self.config.records.publish:
             self.publisher = ResultsPublisher(self.zenoh, link.site, link.robot)
 
