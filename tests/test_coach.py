@@ -641,3 +641,16 @@ def test_a_taught_exercise_without_an_introduction_of_its_own():
     rig = Rig(CoachSettings(programme=(ExercisePlan("taught-20261213-101500", 1),)))
     rig.coach.handle(Press("short"))
     assert rig.voice.said[1] == "intro_taught" and rig.coach.state is State.INTRODUCING
+
+
+def test_a_session_that_cannot_be_recorded_is_coached_all_the_same():
+    rig = Rig()
+
+    def full_disk(patient, started):
+        raise OSError(28, "No space left on device")
+    rig.records.open_session = full_disk
+    rig.coach.handle(Press("short"))
+    rig.coach.tick()
+    rig.robot.on_done()
+    rig.repetition(90.0)
+    assert rig.coach.state is State.WATCHING and "praise" in rig.voice.said

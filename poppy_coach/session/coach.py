@@ -366,7 +366,11 @@ class Coach:
 
     def _start_session(self) -> None:
         started = datetime.now(timezone.utc)
-        self._log = self.records.open_session(self.settings.patient, started)
+        try:
+            self._log = self.records.open_session(self.settings.patient, started)
+        except (OSError, InputError) as e:  # a full disk, a bad pseudonym: coach all the same
+            log.error("this session is not recorded: %s", e)
+            self._log = None
         if self.publisher is not None:
             # Results are published under the record file's name, so the two match.
             path = getattr(self._log, "path", None)
