@@ -1,0 +1,60 @@
+"""The coach's robot adapter on pypot's dummy robot: demonstrations, stops and teaching."""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+from robot_helpers import Hands, robot  # noqa: F401  (the fixture)
+from poppy_coach.robot import load_exercise, load_move
+from poppy_coach.session.robot_adapter import CoachRobot
+
+
+def test_demonstration_speaks_its_cues_in_order_and_reports_its_end(robot):  # noqa: F811
+    coach_robot = CoachRobot(robot, speed=8.0)
+    cues, done = [], threading.Event()
+    coach_robot.demonstrate("CTK", cues.append, done.set)
+    assert done.wait(30)
+    exercise = load_exercise("CTK")
+    assert cues == [c.phrase for step in exercise.steps for c in step.cues]
+    assert coach_robot.instructions("CTK") == list(exercise.instructions)
+
+
+def test_a_missing_exercise_counts_as_demonstrated(robot):  # noqa: F811
+    coach_robot = CoachRobot(robot)
+    done = threading.Event()
+    coach_robot.demonstrate("no-such-exercise", lambda c: None, done.set)
+    assert done.is_set() and coach_robot.instructions("no-such-exercise") == []
+
+
+def test_stop_ends_the_demonstration_at_once_and_rests(robot):  # noqa: F811
+    coach_robot = CoachRobot(robot, speed=1.0)
+    done = threading.Event()
+    coach_robot.demonstrate("CTK", lambda c: None, done.set)
+    time.sleep(0.5)
+    t0 = time.monotonic()
+    coach_robot.stop(wait=10.0)
+    assert done.wait(2) and time.monotonic() - t0 < 10
+    assert max(abs(v) for v in robot.positions().values()) < 2.0  # the rest posture: zero
+
+
+def test_teaching_saves_a_dated_move(robot, tmp_path):  # noqa: F811
+    coach_robot = CoachRobot(robot, motions_dir=tmp_path, teach_parts=("right_arm",))
+    coach_robot.teach_start()
+    hands = Hands(robot, lambda t: {"r_shoulder_y": -40.0 * math.sin(math.pi * t / 1.5)}, 1.5)
+    hands.start()
+    hands.join()
+    name = coach_robot.teach_stop()
+    assert name.startswith("taught-")
+    move = load_move(name, tmp_path)
+    assert "r_shoulder_y" in move.motors and move.duration > 0.5
+
+
+def test_nothing_taught_gives_no_name(robot, tmp_path):  # noqa: F811
+    coach_robot = CoachRobot(robot, motions_dir=tmp_path)
+    assert coach_robot.teach_stop() == ""
+    coach_robot.teach_start()
+    time.sleep(0.2)
+    assert coach_robot.teach_stop() == "" and list(tmp_path.iterdir()) == []
+
