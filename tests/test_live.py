@@ -225,3 +225,22 @@ def test_frame_scorer_equals_the_gmm_scores():
     got = scorer(x)
     for name, factors in levels.items():
         assert got[name] == pytest.approx(float(model.gmm.score_samples(x, factors)), rel=1e-9)
+
+
+@pytest.mark.parametrize("name", ["CTK-C-1.txt", "RTK-E1B1-0.txt"])
+def test_positions_only_agrees_with_the_offline_position_scores(name):
+    # A source without orientations (webcam, BlazePose): they are derived from positions.
+    from poppy_coach.analysis.orientation import derive_orientations
+
+    row = next(r for r in ROWS if r["file"].endswith(name))
+    model = model_for(row["exercise"])
+    original = read(row)
+    derived = type(original)(original.timestamps, original.positions,
+                             derive_orientations(original.positions), original.tracking,
+                             original.source, orientations_derived=True)
+    offline = assess(model, derived)
+    assessor = LiveAssessor(model, positions_only=True)
+    reps = ended(stream(assessor, derived) + assessor.finish())
+    assert len(reps) == 1
+    assert abs(reps[0].global_score - offline.global_score) <= 10
+    assert reps[0].error is None and (offline.error is None or offline.error.label == "unknown")

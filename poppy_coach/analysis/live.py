@@ -36,10 +36,10 @@ from poppy_coach.analysis import dtw
 from poppy_coach.analysis.advice import default_advice
 from poppy_coach.analysis.assessment import recognise_error, segment_scores
 from poppy_coach.analysis.classifier import UNKNOWN
-from poppy_coach.analysis.features import (BODY_PART_NAMES, body_part_factors, body_yaw,
-                                           pose_features, pose_manifold, spine_length)
+from poppy_coach.analysis.features import (BODY_PART_NAMES, body_yaw, pose_features,
+                                           pose_manifold, position_factors, spine_length)
 from poppy_coach.analysis.frame_geometry import FrameScorer, PoseDistances
-from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored
+from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored, level_factors
 from poppy_coach.analysis.online_dtw import OnlineDTW
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
@@ -134,6 +134,9 @@ class LiveAssessor:
         strategy: segmentation strategy of ``model.segments``.
         band: online DTW band, as a fraction of the ideal movement's steps.
         hold_inferred: treat INFERRED joints as occluded too (NOT_TRACKED always are).
+        positions_only: the source's orientations are derived from positions (webcam,
+            BlazePose): align and score on positions only, with the model's position
+            calibration, and name no error (as ``model.score`` does for such recordings).
         frame_rate: frames per second (None: measured from the first timestamps).
         min_progress, rest_frames, leave_fraction, min_length, max_length: repetition
             finding (see ``RepetitionFinder``); leave_fraction is of the ideal movement's
@@ -148,7 +151,8 @@ class LiveAssessor:
                  band: float = 0.2, hold_inferred: bool = False,
                  frame_rate: float | None = None, min_progress: float = 0.85,
                  rest_frames: int | None = None, leave_fraction: float = 0.25,
-                 min_length: float = 0.3, max_length: float = 8.0):
+                 min_length: float = 0.3, max_length: float = 8.0,
+                 positions_only: bool = False):
         self.model = model
         self.language = language
         self.min_confidence = min_confidence
@@ -161,15 +165,23 @@ class LiveAssessor:
         self._advice = default_advice()
         ideal = model.ideal_means
         m = len(ideal)
-        self._distances = PoseDistances(pose_manifold(), ideal)
-        self._scorer = FrameScorer(model.gmm, {lv: (None if lv == "global" else
-                                                    body_part_factors(lv)) for lv in LEVELS})
-        self._segment_scorer = FrameScorer(model.gmm, {"global": None})
+        self.positions_only = positions_only
+        self._calibration = model.position_calibration if positions_only else model.calibration
+        if positions_only:
+            manifold, self._aligned, _ = pose_manifold().sub_manifold(
+                position_factors(with_time=False))
+        else:
+            manifold, self._aligned = pose_manifold(), slice(None)
+        self._distances = PoseDistances(manifold, ideal[:, self._aligned])
+        self._scorer = FrameScorer(model.gmm, {lv: level_factors(lv, positions_only)
+                                               for lv in LEVELS})
+        self._segment_scorer = FrameScorer(model.gmm,
+                                           {"global": level_factors("global", positions_only)})
         # log p(t) of each ideal step: frame scores are log p(pose | t), as
         # model.frame_log_likelihood takes them.
         self._log_p_time = model.gmm.score_samples(model.ideal_times[:, None], (0,))
         self._dtw = OnlineDTW(m, self._band_cost, width=max(8, int(round(band * m))))
-        excursion = float(self._distances.row(ideal[-1]).max())
+        excursion = float(self._distances.row(ideal[-1, self._aligned]).max())
         self._leave = leave_fraction * excursion
         self._max_frames = int(np.ceil(max_length * m))
         self._min_frames = int(np.ceil(min_length * m))
@@ -338,7 +350,7 @@ class LiveAssessor:
         """Add frame i to the repetition: alignment, scores, deviation, segment events."""
         k = i % self._ring
         pose = self._poses[k]
-        self._cost_rows[k] = self._distances.row(pose)
+        self._cost_rows[k] = self._distances.row(pose[self._aligned])
         self._aligning = i
         j = self._dtw.push(pose)
         self._ideal_index[k] = j
@@ -399,7 +411,7 @@ class LiveAssessor:
                   else self._occluded[rows, BODY_PART_NAMES.index(LEVELS[level])])
         if (~hidden).mean() >= _MIN_KEPT:
             frames = frames[~hidden]
-        return self.model.calibration.percent(LEVELS[level], frames)
+        return self._calibration.percent(LEVELS[level], frames)
 
     def _close_segment(self, last: int, t: float) -> list[LiveEvent]:
         """Score the current segment, frames [its first, last]; the event is at time t."""
@@ -434,7 +446,8 @@ class LiveAssessor:
         frame_scores = self._scorer.batch(points) - self._log_p_time[j][:, None]
         self._ideal_index[rows] = j
         self._frame_scores[rows] = frame_scores
-        return Scored(0, alignment, j, times, frame_scores, frame_scores.mean(axis=0))
+        return Scored(0, alignment, j, times, frame_scores, frame_scores.mean(axis=0),
+                      self.positions_only)
 
     def _end(self, end: int) -> list[LiveEvent]:
         first = self._rep_first
