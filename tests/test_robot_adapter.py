@@ -36,7 +36,8 @@ def test_stop_ends_the_demonstration_at_once_and_rests(robot):  # noqa: F811
     t0 = time.monotonic()
     coach_robot.stop(wait=10.0)
     assert done.wait(2) and time.monotonic() - t0 < 10
-    assert max(abs(v) for v in robot.positions().values()) < 2.0  # the rest posture: zero
+    time.sleep(0.3)  # the dummy's present positions follow their goals a few cycles late
+    assert max(abs(v) for v in robot.positions().values()) < 1.0  # the rest posture: zero
 
 
 def test_teaching_saves_a_dated_move(robot, tmp_path):  # noqa: F811
