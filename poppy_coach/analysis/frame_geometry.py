@@ -38,14 +38,15 @@ class _BlockProduct:
     is filled in place from q with one gather (numpy overhead, not arithmetic, is the cost).
     """
 
-    def __init__(self, n_joints: int, side: str):
+    def __init__(self, n_joints: int, side: str, conjugate: bool = False):
         sign = _SIGN_L if side == "left" else _SIGN_R
         j, i, k = np.meshgrid(np.arange(n_joints), np.arange(4), np.arange(4), indexing="ij")
         # M[4j + k, 4j + i] = P(q_j)[i, k]: the transpose of the block-diagonal product matrix.
         self._rows = (4 * j + k).ravel()
         self._cols = (4 * j + i).ravel()
         self._src = (4 * j + _INDEX[i, k]).ravel()
-        self._sign = sign[i, k].ravel()
+        # conjugate: the product with conj(q_j) instead, from q itself (one operation less).
+        self._sign = (sign[i, k] * (_CONJ[_INDEX[i, k]] if conjugate else 1.0)).ravel()
         self.matrix = np.zeros((4 * n_joints, 4 * n_joints))
 
     def set(self, q_flat: np.ndarray) -> np.ndarray:
@@ -162,11 +163,12 @@ class WindowMean:
         self._q_flat = lay.q_amb.ravel()
         self._n_joints = len(lay.q_amb)
         self._left = _BlockProduct(self._n_joints, "left")
+        self._left_conj = _BlockProduct(self._n_joints, "left", conjugate=True)
         self._expo = np.empty((self._n_joints, 4))
 
     def _logs(self, q: np.ndarray, mu_q: np.ndarray) -> np.ndarray:
         """(W, 4J) quaternions -> (W, J, 3) Log at mu (J, 4)."""
-        r = q @ self._left.set((mu_q * _CONJ).ravel())
+        r = q @ self._left_conj.set(mu_q.reshape(-1))
         return _s3_log_of_products(r.reshape(len(q), self._n_joints, 4))
 
     def mean(self, points: np.ndarray, start: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
@@ -184,17 +186,21 @@ class WindowMean:
         mu_q = start[lay.q_amb].copy()
         ue = e_mean - start[lay.e_amb]
         logs = None
+        ue2 = float(ue @ ue)
+        inv_w = 1.0 / len(points)
+        expo = self._expo
         for _ in range(max_iter):
             logs = self._logs(q, mu_q)  # (W, J, 3)
-            uq = logs.mean(axis=0)  # (J, 3)
-            if float(np.einsum("ji,ji->", uq, uq) + ue @ ue) < tol:
+            uq = np.add.reduce(logs, axis=0) * inv_w  # (J, 3)
+            theta2 = np.einsum("ji,ji->j", uq, uq)
+            if float(theta2.sum()) + ue2 < tol:
                 break
-            ue = np.zeros_like(ue)  # the Euclidean part is at its mean after one step
-            theta = np.sqrt(np.einsum("ji,ji->j", uq, uq))
-            self._expo[:, 0] = np.cos(theta)
-            self._expo[:, 1:] = uq * np.divide(np.sin(theta), theta, out=np.ones_like(theta),
-                                               where=theta > 1e-12)[:, None]
-            mu_q = (self._expo.reshape(1, -1) @ self._left.set(mu_q.ravel())).reshape(-1, 4)
+            ue2 = 0.0  # the Euclidean part is at its mean after one step
+            theta = np.sqrt(theta2)
+            expo[:, 0] = np.cos(theta)
+            expo[:, 1:] = uq * np.divide(np.sin(theta), theta, out=np.ones_like(theta),
+                                         where=theta > 1e-12)[:, None]
+            mu_q = (expo.reshape(-1) @ self._left.set(mu_q.reshape(-1))).reshape(-1, 4)
             mu_q /= np.sqrt(np.einsum("ja,ja->j", mu_q, mu_q))[:, None]
             logs = None
         # The Euclidean part is e_mean (when the loop stops at once, the start is within tol).

@@ -12,8 +12,8 @@ Per frame, at a cost that does not depend on how long the stream has run:
     O(M)); online DTW in a band of that row (``online_dtw.OnlineDTW``);
  5. when the aligned ideal time enters the next of the model's segments (``model.segments``,
     key frames of the ideal movement): the segment left is scored (its frames' GMM
-    log-likelihoods log p(pose | t) at their aligned ideal times, in one batch), then
-    SegmentScored and SegmentBoundary.
+    log-likelihoods log p(pose | t) at their aligned ideal times, computed in batches of a
+    few frames as they come), then SegmentScored and SegmentBoundary.
 
 At the end of a repetition, both of its ends are known: its cost rows are aligned again by
 the offline DTW (closed ends, the model's band), its frames rescored at those ideal times,
@@ -50,6 +50,7 @@ log = logging.getLogger(__name__)
 
 _RATE_FRAMES = 5  # frames whose timestamps give the frame rate (hence the window W)
 _BODY_FRAMES = 300  # frames kept for the running spine length and facing
+_SCORE_BATCH = 8  # frames scored together for the segment scores (numpy calls per batch)
 _CATCH_UP = 2  # frames aligned per push while a repetition's first frames are caught up
 _MIN_KEPT = 0.25  # a level keeps its occluded frames when fewer than this share is clean
 
@@ -355,6 +356,8 @@ class LiveAssessor:
         j = self._dtw.push(pose)
         self._ideal_index[k] = j
         self._rep_last = i
+        if i - self._scored_next + 1 >= _SCORE_BATCH:
+            self._score_online(i)
         events: list[LiveEvent] = []
         self._reached = max(self._reached, j)
         while (self._segment < len(self.segments) - 1
@@ -373,6 +376,7 @@ class LiveAssessor:
         self._rep_first = -1
         self._rep_last = -1
         self._next_align = 0
+        self._scored_next = 0
         self._rep_start_t = 0.0
         self._reached = 0
         self._segment = 0
@@ -386,6 +390,7 @@ class LiveAssessor:
         self._rep_start_t = float(self._times[start % self._ring])
         self._segment_first = start
         self._next_align = start
+        self._scored_next = start
         return [RepetitionStarted(self._rep_start_t, self._index)] + self._catch_up(now)
 
     def _catch_up(self, i: int, limit: int | None = _CATCH_UP) -> list[LiveEvent]:
@@ -413,16 +418,24 @@ class LiveAssessor:
             frames = frames[~hidden]
         return self._calibration.percent(LEVELS[level], frames)
 
+    def _score_online(self, last: int) -> None:
+        """Global log p(pose | t) of the aligned frames not scored yet, up to ``last``, at
+        their online aligned times, in one batch (a few frames at a time: see _align)."""
+        if last < self._scored_next:
+            return
+        rows = self._rows(self._scored_next, last)
+        j = self._ideal_index[rows]
+        points = np.concatenate([self.model.ideal_times[j][:, None], self._poses[rows]], axis=1)
+        self._frame_scores[rows, 0] = self._segment_scorer.batch(points)[:, 0] - self._log_p_time[j]
+        self._scored_next = last + 1
+
     def _close_segment(self, last: int, t: float) -> list[LiveEvent]:
         """Score the current segment, frames [its first, last]; the event is at time t."""
         first = self._segment_first
         if last < first:
             return []
         rows = self._rows(first, last)
-        # Scored here, a segment's frames at once, at their online aligned times.
-        j = self._ideal_index[rows]
-        points = np.concatenate([self.model.ideal_times[j][:, None], self._poses[rows]], axis=1)
-        self._frame_scores[rows, 0] = self._segment_scorer.batch(points)[:, 0] - self._log_p_time[j]
+        self._score_online(last)
         score = self._level_percent(rows, 0)
         result = {"index": self._segment, "kind": self.segments[self._segment].kind,
                   "start": float(self._times[first % self._ring]),
