@@ -654,3 +654,19 @@ def test_a_session_that_cannot_be_recorded_is_coached_all_the_same():
     rig.robot.on_done()
     rig.repetition(90.0)
     assert rig.coach.state is State.WATCHING and "praise" in rig.voice.said
+
+
+def test_status_line_at_each_change_of_state():
+    rig = Rig()
+    lines = []
+    rig.coach.on_state = lines.append
+    assert rig.coach.status() == "idle"
+    rig.to_watching()
+    rig.repetition(90.0)
+    assert lines == ["introducing: CTK, 0 of 3 repetitions done",
+                     "demonstrating: CTK, 0 of 3 repetitions done",
+                     "watching: CTK, 0 of 3 repetitions done"]
+    assert rig.coach.status() == "watching: CTK, 1 of 3 repetitions done"
+    rig.coach.on_state = lambda line: 1 / 0  # a failing listener changes nothing
+    rig.coach.handle(Press("short"))
+    assert rig.coach.state is State.IDLE

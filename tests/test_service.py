@@ -306,6 +306,7 @@ def test_whole_session_started_remotely(service, controller):
     assert code == 0 and elapsed < 5.0
     assert service.got("STOPPING=1")
     assert service.messages.count("WATCHDOG=1") >= 3
+    assert service.got("STATUS=watching: CTK, 0 of 2 repetitions done")
     session = service.records()
     assert session.complete and not session.torn
     reps = session.repetitions

@@ -244,6 +244,7 @@ class Coach:
                  records: Records, settings: CoachSettings = CoachSettings(),
                  publisher: Publisher | None = None,
                  post: Callable[[Input], None] | None = None,
+                 on_state: Callable[[str], None] | None = None,
                  clock: Callable[[], float] = time.monotonic):
         self.robot = robot
         self.voice = voice
@@ -254,6 +255,7 @@ class Coach:
         # Callbacks from the robot's thread come back through ``post`` (the runner's inbox);
         # without a runner (tests) they are handled at once.
         self.post = post or self.handle
+        self.on_state = on_state  # called with ``status()`` at each change of state
         self.clock = clock
         self.state = State.IDLE
         self.host_present = True
@@ -312,6 +314,14 @@ class Coach:
                 self._progress.encourage_left = None
         elif self.state is State.PAUSED and now - self._paused_since > s.patient_absent_timeout:
             self._end("timeout")
+
+    def status(self) -> str:
+        """One line for people: the state, and the exercise and repetition in progress."""
+        p = self._progress
+        if p is None or self.state is State.IDLE:
+            return self.state.value
+        return (f"{self.state.value}: {p.plan.exercise}, {len(p.scores)} of "
+                f"{p.plan.repetitions} repetitions done")
 
     def shutdown(self, reason: str = "shutdown") -> None:
         """End any session cleanly (motion stopped, records closed): the service is stopping
@@ -569,6 +579,11 @@ class Coach:
     def _set(self, state: State, **fields: object) -> None:
         self.state = state
         self._emit(f"state={state.value}", **fields)
+        if self.on_state is not None:
+            try:
+                self.on_state(self.status())
+            except Exception:
+                log.exception("state listener failed")
 
     def _emit(self, what: str, **fields: object) -> None:
         """One log line per event (journald keeps them): ``what key=value ...``."""

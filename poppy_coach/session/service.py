@@ -89,7 +89,7 @@ class CoachService:
                                  approach_speed=approach)
         self.runner.coach = Coach(coach_robot, self.voice, assessor_for, records,
                                   self.settings, publisher=self.publisher,
-                                  post=self.runner.post)
+                                  post=self.runner.post, on_state=self.notifier.status)
         if self.voice.mute:
             log.info("mute notice: %s", self.voice.phrases.text(
                 "mute_notice", reason=self.voice.mute_reason))
