@@ -9,7 +9,7 @@ import pytest
 
 from poppy_coach.analysis.assessment import assess
 from poppy_coach.analysis.features import body_part_factors, pose_manifold, time_pose_manifold
-from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer, WindowMean
+from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer, PoseDistances, WindowMean
 from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, RepetitionStarted,
                                        SegmentBoundary, SegmentScored)
 from poppy_coach.analysis.model import ExerciseModel
@@ -244,3 +244,30 @@ def test_positions_only_agrees_with_the_offline_position_scores(name):
     assert len(reps) == 1
     assert abs(reps[0].global_score - offline.global_score) <= 10
     assert reps[0].error is None and (offline.error is None or offline.error.label == "unknown")
+
+
+def test_pose_distances_equal_the_manifold_distances():
+    m = pose_manifold()
+    bases, points = random_poses(9, 5), random_poses(4, 6)
+    fast = PoseDistances(m, bases)
+    want = m.dist(points[:, None], bases[None])
+    np.testing.assert_allclose(fast.matrix(points), want, atol=1e-7)
+    np.testing.assert_allclose(fast.row(points[2]), want[2], atol=1e-7)
+
+
+def test_batch_scores_equal_the_model_frame_log_likelihoods():
+    from poppy_coach.analysis.model import LEVELS, frame_log_likelihood, level_factors
+
+    model = model_for("RTK")
+    scorer = FrameScorer(model.gmm, {lv: level_factors(lv) for lv in LEVELS})
+    poses = model.ideal_means[::20] + 0.02 * random_poses(len(model.ideal_means[::20]), 7)
+    poses = pose_manifold().project(poses)
+    times = model.ideal_times[::20]
+    got = scorer.batch(np.concatenate([times[:, None], poses], axis=1))
+    # The assessor adds the model's terms of t alone, read at the ideal poses (none when the
+    # model scores the joint density); away from them the sum must be the model's score.
+    assessor = LiveAssessor(model)
+    for n, level in enumerate(LEVELS):
+        np.testing.assert_allclose(got[:, n] + assessor._time_terms[::20, n],
+                                   frame_log_likelihood(model.gmm, times, poses, level),
+                                   rtol=1e-9, atol=1e-8)

@@ -39,7 +39,8 @@ from poppy_coach.analysis.classifier import UNKNOWN
 from poppy_coach.analysis.features import (BODY_PART_NAMES, body_yaw, pose_features,
                                            pose_manifold, position_factors, spine_length)
 from poppy_coach.analysis.frame_geometry import FrameScorer, PoseDistances
-from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored, level_factors
+from poppy_coach.analysis.model import (LEVELS, ExerciseModel, Scored, frame_log_likelihood,
+                                        level_factors)
 from poppy_coach.analysis.online_dtw import OnlineDTW
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
@@ -178,9 +179,14 @@ class LiveAssessor:
                                                for lv in LEVELS})
         self._segment_scorer = FrameScorer(model.gmm,
                                            {"global": level_factors("global", positions_only)})
-        # log p(t) of each ideal step: frame scores are log p(pose | t), as
-        # model.frame_log_likelihood takes them.
-        self._log_p_time = model.gmm.score_samples(model.ideal_times[:, None], (0,))
+        # model.frame_log_likelihood may take the joint log p(t, pose) or subtract a term of
+        # t alone (log p(t), for log p(pose | t)): the difference to the fast scorer's joint
+        # density, at each ideal step and level, is added to every frame scored at that step
+        # (tests check the sum against frame_log_likelihood away from the ideal poses).
+        ideal_points = np.concatenate([model.ideal_times[:, None], ideal], axis=1)
+        self._time_terms = np.stack(
+            [frame_log_likelihood(model.gmm, model.ideal_times, ideal, lv, positions_only)
+             for lv in LEVELS], axis=1) - self._scorer.batch(ideal_points)
         self._dtw = OnlineDTW(m, self._band_cost, width=max(8, int(round(band * m))))
         excursion = float(self._distances.row(ideal[-1, self._aligned]).max())
         self._leave = leave_fraction * excursion
@@ -426,7 +432,8 @@ class LiveAssessor:
         rows = self._rows(self._scored_next, last)
         j = self._ideal_index[rows]
         points = np.concatenate([self.model.ideal_times[j][:, None], self._poses[rows]], axis=1)
-        self._frame_scores[rows, 0] = self._segment_scorer.batch(points)[:, 0] - self._log_p_time[j]
+        self._frame_scores[rows, 0] = (self._segment_scorer.batch(points)[:, 0]
+                                       + self._time_terms[j, 0])
         self._scored_next = last + 1
 
     def _close_segment(self, last: int, t: float) -> list[LiveEvent]:
@@ -456,7 +463,7 @@ class LiveAssessor:
         j = alignment.index_of_x(len(rows))
         times = model.ideal_times[j]
         points = np.concatenate([times[:, None], self._poses[rows]], axis=1)
-        frame_scores = self._scorer.batch(points) - self._log_p_time[j][:, None]
+        frame_scores = self._scorer.batch(points) + self._time_terms[j]
         self._ideal_index[rows] = j
         self._frame_scores[rows] = frame_scores
         return Scored(0, alignment, j, times, frame_scores, frame_scores.mean(axis=0),
