@@ -271,3 +271,29 @@ def test_batch_scores_equal_the_model_frame_log_likelihoods():
         np.testing.assert_allclose(got[:, n] + assessor._time_terms[::20, n],
                                    frame_log_likelihood(model.gmm, times, poses, level),
                                    rtol=1e-9, atol=1e-8)
+
+
+def test_degenerate_frames_never_break_the_assessor():
+    # All-zero skeletons, missing quaternions, absurd positions, nothing tracked: the
+    # assessor keeps going, with finite numbers in every event.
+    import warnings
+
+    rng = np.random.default_rng(0)
+    assessor = LiveAssessor(model_for("RTK"))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no division by zero or invalid value either
+        for i in range(600):
+            kind = i % 5
+            p, q = rng.normal(0, 1, (25, 3)), rng.normal(size=(25, 4))
+            s = rng.integers(0, 3, 25).astype(np.uint8)
+            if kind == 0:
+                p[:], q[:] = 0, 0
+            elif kind == 1:
+                q[:] = 0
+            elif kind == 2:
+                p *= 1e3
+            elif kind == 3:
+                s[:] = Tracking.NOT_TRACKED
+            for event in assessor.push(i / 30, p, q, s) + (assessor.finish() if i == 599 else []):
+                values = [v for v in event.to_json().values() if isinstance(v, float)]
+                assert np.isfinite(values).all(), event
