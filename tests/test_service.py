@@ -2,12 +2,30 @@
 
 from __future__ import annotations
 
+import json
 import os
+import re
+import signal
 import socket
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
 
 import pytest
 
-from poppy_coach.session.notify import SystemdNotifier
+zenoh = pytest.importorskip("zenoh")
+
+from poppy_coach.button import control_key  # noqa: E402
+from poppy_coach.link.host import Host  # noqa: E402
+from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link, open_session  # noqa: E402
+from poppy_coach.records import SessionRecords, read_session  # noqa: E402
+from poppy_coach.results_publisher import results_prefix  # noqa: E402
+from poppy_coach.session.demo import demo_recordings  # noqa: E402
+from poppy_coach.session.models import model_path  # noqa: E402
+from poppy_coach.session.notify import SystemdNotifier  # noqa: E402
+from poppy_coach.session.patient import SimulatedPatient  # noqa: E402
 
 
 @pytest.fixture
@@ -76,26 +94,6 @@ def test_a_missing_socket_is_logged_not_raised(tmp_path, caplog):
 
 
 # -- the real service in a subprocess -------------------------------------------------------
-
-import json  # noqa: E402
-import re  # noqa: E402
-import signal  # noqa: E402
-import subprocess  # noqa: E402
-import sys  # noqa: E402
-import threading  # noqa: E402
-import time  # noqa: E402
-from pathlib import Path  # noqa: E402
-
-zenoh = pytest.importorskip("zenoh")
-
-from poppy_coach.button import control_key  # noqa: E402
-from poppy_coach.link.host import Host  # noqa: E402
-from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link, open_session  # noqa: E402
-from poppy_coach.records import SessionRecords, read_session  # noqa: E402
-from poppy_coach.results_publisher import results_prefix  # noqa: E402
-from poppy_coach.session.demo import demo_recordings  # noqa: E402
-from poppy_coach.session.models import model_path  # noqa: E402
-from poppy_coach.session.patient import SimulatedPatient  # noqa: E402
 
 SITE, ROBOT = "test", "poppy"
 SPEED = 6.0
