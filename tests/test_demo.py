@@ -5,6 +5,7 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -24,6 +25,18 @@ def test_demo_recordings_are_real_keraal_repetitions():
     recordings = demo_recordings("CTK")
     assert len(recordings) == len(DEMO_REPETITIONS["CTK"])
     assert all(150 <= len(r.timestamps) <= 220 for r in recordings)  # one repetition each
+
+
+def test_demo_falls_back_to_the_tests_copies_without_shared_data(monkeypatch, tmp_path):
+    from poppy_coach.errors import InputError
+    from poppy_coach.session import demo
+
+    monkeypatch.setattr(demo, "SHARED_DATA_DIR", tmp_path / "absent")
+    recordings = demo.demo_recordings("CTK")
+    assert [Path(r.source).name for r in recordings] == [
+        f"{stem}.txt.gz" for stem in DEMO_REPETITIONS["CTK"]]
+    with pytest.raises(InputError, match="G3-ELK-C-0"):
+        demo.demo_recordings("ELK")  # the tests keep copies of CTK only
 
 
 @needs_model
