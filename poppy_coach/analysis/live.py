@@ -208,7 +208,7 @@ class LiveAssessor:
         self._cost_rows = np.zeros((n, m))  # each frame's distances to every ideal pose
         self._aligning = 0  # the frame whose cost row the online DTW reads
         self._held_positions = np.zeros((N_JOINTS, 3))
-        self._held_orientations = np.zeros((N_JOINTS, 4))
+        self._held_orientations = np.tile([1.0, 0.0, 0.0, 0.0], (N_JOINTS, 1))
         self._seen = np.zeros(N_JOINTS, dtype=bool)
         self._spines = np.zeros(_BODY_FRAMES)
         self._hips = np.zeros((_BODY_FRAMES, 2))  # unit hip lines (x, z) in the sensor frame
@@ -273,10 +273,14 @@ class LiveAssessor:
         if not (np.isfinite(p).all() and np.isfinite(q).all() and np.isfinite(t)):
             raise RecordingError("live stream", "not finite (NaN or infinite)", where=where)
         lost = s < (Tracking.TRACKED if self.hold_inferred else Tracking.INFERRED)
-        lost |= np.linalg.norm(q, axis=-1) < 0.5  # no orientation: hold it too
+        no_orientation = np.linalg.norm(q, axis=-1) < 0.5
+        lost |= no_orientation  # hold it too
         fresh = ~lost | ~self._seen
         self._held_positions[fresh] = p[fresh]
-        self._held_orientations[fresh] = q[fresh]
+        # A joint never seen with an orientation keeps the identity rather than a zero
+        # quaternion, which no geodesic can reach.
+        oriented = fresh & ~no_orientation
+        self._held_orientations[oriented] = q[oriented]
         self._seen |= ~lost
         occluded = lost[_PART_JOINTS].any(axis=1)
         held = self._held_positions
