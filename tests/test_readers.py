@@ -44,6 +44,22 @@ def test_kimore_triple():
     assert np.nanmean(bone_axis_error_degrees(rec.positions, rec.orientations)) < 1.0
 
 
+def test_kimore_rows_with_a_second_body_keep_the_first(tmp_path):
+    """KIMORE rows where a second person is in view carry 200 position and orientation
+    columns and two timestamps; the first body is the patient."""
+    names = [KIMORE.name.replace("JointPosition", kind, 1)
+             for kind in ("JointPosition", "JointOrientation", "TimeStamp")]
+    for name in names:
+        lines = gzip.open(KIMORE.with_name(name), "rt").read().splitlines()
+        doubled = [line.rstrip(",") + "," + line if i % 3 == 0 and line.strip() else line
+                   for i, line in enumerate(lines)]
+        with gzip.open(tmp_path / name, "wt") as f:
+            f.write("\n".join(doubled) + "\n")
+    one, two = read_recording(KIMORE), read_recording(tmp_path / names[0])
+    assert np.array_equal(one.positions, two.positions)
+    assert np.array_equal(one.timestamps, two.timestamps)
+
+
 def test_native_round_trip(tmp_path):
     rec = read_recording(KERAAL)
     write_recording(tmp_path / "a.jsonl", rec)

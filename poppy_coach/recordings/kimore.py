@@ -1,8 +1,8 @@
 """KIMORE Kinect v2 CSV triples (JointPosition, JointOrientation, TimeStamp), gzip or not.
 
 Positions: 25 joints x (x, y, z, tracking state); orientations: 25 joints x (w, x, y, z);
-timestamps in 100 ns ticks. Rows with a second or third body carry 200 or 300 columns: the
-first body is the exercising person.
+timestamps in 100 ns ticks. Rows with a second or third body carry 200 or 300 columns (and
+2 or 3 timestamps): the first body is the exercising person.
 """
 
 from __future__ import annotations
@@ -36,7 +36,8 @@ def read_kimore(position_path: str | Path, orientation_path: str | Path | None =
         orientation_path, timestamp_path = kimore_siblings(position_path)
     pos, pos_rows = parse_rows(position_path, read_text(position_path), (_BODY, 2 * _BODY, 3 * _BODY))
     ori, _ = parse_rows(orientation_path, read_text(orientation_path), (_BODY, 2 * _BODY, 3 * _BODY))
-    ticks, _ = parse_rows(timestamp_path, read_text(timestamp_path), (1,))
+    # A timestamp row repeats the value once per body in view.
+    ticks, _ = parse_rows(timestamp_path, read_text(timestamp_path), (1, 2, 3))
     n = len(pos)
     for path, count in ((orientation_path, len(ori)), (timestamp_path, len(ticks))):
         if count != n:
