@@ -30,7 +30,9 @@ from poppy_coach.session.runner import CoachRunner
 log = logging.getLogger(__name__)
 
 LOOP_PERIOD = 0.05  # seconds: how often the coach checks its clock and the watchdog is fed
-VOICE_GRACE = 1.5  # seconds the last sentence may take when the service stops
+# Seconds the goodbye and the way to the rest posture may take when the service stops
+# (together; the rest of the shutdown takes well under a second, the budget is 5 s).
+STOP_GRACE = 2.0
 
 
 class CoachService:
@@ -176,6 +178,7 @@ class CoachService:
 
     def close(self) -> None:
         """End the session cleanly and close every part, newest first. Never raises."""
+        t0 = time.monotonic()
         self.notifier.stopping()
         if self.runner.coach is not None:
             try:
@@ -186,9 +189,12 @@ class CoachService:
         if self.voice is not None:
             # The goodbye may be heard; what is longer is cut (the stop must take < 5 s).
             try:
-                self.voice.wait_idle(VOICE_GRACE)
+                self.voice.wait_idle(STOP_GRACE)
             except Exception:
                 log.exception("the voice failed")
+        motion = self.robot.motion if self.robot is not None else None
+        if motion is not None:  # on its way to rest: let it get there, within the budget
+            motion.wait(max(0.0, STOP_GRACE - (time.monotonic() - t0)))
         for name, close in reversed(self._closers):
             try:
                 close()
