@@ -15,7 +15,6 @@ command, never asserted by tests.
 from __future__ import annotations
 
 import os
-import resource
 import subprocess
 import sys
 import threading
@@ -28,18 +27,7 @@ import numpy as np
 from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.skeleton import Recording
-
-
-def rss_mb() -> float:
-    """Resident memory of this process now (Linux /proc), else its peak."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+from poppy_coach.measure import peak_rss_mb, rss_mb
 
 
 def one_core() -> str:
@@ -176,4 +164,4 @@ def end_to_end(model: ExerciseModel, recording_path: Path, rate: float = 30.0,
         raise RuntimeError(f"only {len(latencies)} of {n_frames} frames arrived")
     return EndToEndReport(rate, np.array(latencies), np.array(event_latencies),
                           stats.received, dict(stats.dropped), reps, before,
-                          resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+                          peak_rss_mb())

@@ -226,13 +226,13 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _benchmark(args: argparse.Namespace) -> int:
-    import resource
     import tracemalloc
 
     import numpy as np
 
     from poppy_coach.analysis.assessment import assess
     from poppy_coach.analysis.model import ExerciseModel
+    from poppy_coach.measure import peak_rss_mb
 
     items = _indexed_recordings(args.index, [args.exercise])[args.exercise]
     correct = [rec for r, rec in items if r["label"] == "correct"]
@@ -260,5 +260,5 @@ def _benchmark(args: argparse.Namespace) -> int:
           f"on average: median {np.median(ms):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, "
           f"max {ms.max():.1f} ms")
     print(f"memory: peak allocations during one assess {peak / 2**20:.1f} MiB; "
-          f"process peak RSS {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MiB")
+          f"process peak RSS {peak_rss_mb():.0f} MiB")
     return 0

@@ -3,7 +3,6 @@ over zenoh on loopback; latency is the host's publish (send_time) to ``on_frame`
 
 from __future__ import annotations
 
-import resource
 import subprocess
 import sys
 import threading
@@ -19,6 +18,7 @@ from poppy_coach.link.sources.recording import read_any
 from poppy_coach.link.wire import Body, SkeletonFrame, decode, encode
 from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link
 from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.measure import peak_rss_mb, rss_mb
 
 DEFAULT_RECORDING = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-C-0.txt"
 
@@ -62,25 +62,13 @@ def _codec_cost(body: Body, repeats: int = 2000) -> tuple[int, float, float]:
     return len(data), float(np.median(enc) * 1e6), float(np.median(dec) * 1e6)
 
 
-def _rss_mb() -> float:
-    """Resident memory of this process now (Linux), else its peak so far."""
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024
-    except OSError:
-        pass
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-
-
 def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
                   seconds: float = 20.0) -> BenchmarkReport:
     path = Path(recording) if recording else DEFAULT_RECORDING
     if not path.is_file():
         raise InputError(path, "recording not found (give one with --recording)")
     rec = read_any(path)
-    rss_before = _rss_mb()
+    rss_before = rss_mb()
     port = free_tcp_port()
     link = loopback_link(port, listen=True, site="benchmark")
     latencies: list[float] = []
@@ -108,5 +96,5 @@ def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
         raise RuntimeError(f"only {len(latencies)} of {n_frames} frames arrived")
     size, enc, dec = _codec_cost(Body(1, rec.positions[0], rec.orientations[0],
                                       rec.tracking[0]))
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024  # kB on Linux
+    rss = peak_rss_mb()
     return BenchmarkReport(rate, np.array(latencies), stats, size, enc, dec, rss, rss_before)
