@@ -27,7 +27,6 @@ longer match the motion).
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import queue
@@ -41,7 +40,8 @@ from typing import Any
 from poppy_coach.fileio import atomic_write_json
 from poppy_coach.paths import MOTIONS_DIR
 from poppy_coach.robot.motion import PlayHandle, run_approach, run_move, run_pause
-from poppy_coach.robot.moves import Move, MotionError, check_name, keep_previous, load_move
+from poppy_coach.robot.moves import (Move, MotionError, check_name, keep_previous, load_move,
+                                     read_json_object)
 from poppy_coach.robot.player import check_after, check_speed, transformed
 from poppy_coach.robot.robot import Robot
 
@@ -181,13 +181,7 @@ def load_exercise(name_or_path: str | Path, directory: str | Path = MOTIONS_DIR)
     path = Path(name_or_path)
     if not str(path).endswith(SUFFIX):
         path = exercise_path(str(name_or_path), directory)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MotionError(path, "no such exercise") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise MotionError(path, f"invalid JSON: {e}") from None
-    return parse_exercise(doc, path)
+    return parse_exercise(read_json_object(path, "no such exercise"), path)
 
 
 def save_exercise(exercise: Exercise, directory: str | Path = MOTIONS_DIR) -> Path:

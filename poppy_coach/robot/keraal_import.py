@@ -17,16 +17,14 @@
 
 from __future__ import annotations
 
-import json
 import logging
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from poppy_coach.paths import MOTIONS_DIR
 from poppy_coach.robot.exercise import Cue, Exercise, Step, save_exercise
-from poppy_coach.robot.moves import Move, MotionError, save_move
+from poppy_coach.robot.moves import Move, MotionError, read_json_object, save_move
 
 log = logging.getLogger(__name__)
 
@@ -76,22 +74,10 @@ INSTRUCTION_PHRASES = {
 }
 
 
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MotionError(path, "no such file") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise MotionError(path, f"invalid JSON: {e}") from None
-    if not isinstance(doc, dict):
-        raise MotionError(path, "must be a JSON object")
-    return doc
-
-
 def read_keraal_move(path: str | Path) -> Move:
     """A KERAAL ``mov/*.json`` as a Move (times (k-1)*0.2 s for keyframe k)."""
     path = Path(path)
-    doc = _read_json(path)
+    doc = read_json_object(path)
     frames = sorted((int(k), v) for k, v in doc.items() if k.isdigit())
     if not frames:
         raise MotionError(path, "no keyframes (keys \"1\", \"2\", ...)")
@@ -129,7 +115,7 @@ def read_keraal_move(path: str | Path) -> Move:
 def read_keraal_exercise(path: str | Path, nb_temps: dict[str, int]) -> Exercise:
     """A KERAAL ``exo/*Kine.json`` as an Exercise; ``nb_temps`` = steps of each move."""
     path = Path(path)
-    doc = _read_json(path)
+    doc = read_json_object(path)
     count = doc.get("nb_fichiers")
     if not isinstance(count, int) or count < 1:
         raise MotionError(path, "must be a positive integer", where="key 'nb_fichiers'")

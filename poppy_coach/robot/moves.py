@@ -189,6 +189,19 @@ def check_name(name: str) -> str:
     return name
 
 
+def read_json_object(path: Path, missing: str = "no such file") -> dict[str, Any]:
+    """The JSON object in ``path``; a MotionError naming the file otherwise."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MotionError(path, missing) from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as e:
+        raise MotionError(path, f"invalid JSON: {e}") from None
+    if not isinstance(doc, dict):
+        raise MotionError(path, "must be a JSON object")
+    return doc
+
+
 def move_path(name: str, directory: str | Path = MOTIONS_DIR) -> Path:
     return Path(directory) / f"{check_name(name)}.json"
 
@@ -198,13 +211,7 @@ def load_move(name_or_path: str | Path, directory: str | Path = MOTIONS_DIR) -> 
     path = Path(name_or_path)
     if path.suffix != ".json":
         path = move_path(str(name_or_path), directory)
-    try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MotionError(path, "no such move") from None
-    except (UnicodeDecodeError, json.JSONDecodeError) as e:
-        raise MotionError(path, f"invalid JSON: {e}") from None
-    move = Move.from_pypot(doc, path)
+    move = Move.from_pypot(read_json_object(path, "no such move"), path)
     move.meta.setdefault("name", path.stem)
     return move
 
