@@ -90,8 +90,13 @@ class SessionConfig:
                                    maximum=100.0)
     same_error_replays: int = _key(3, "the same error this many times in a row makes the "
                                       "robot demonstrate again", minimum=1, maximum=20)
+    patient_absent_after: float = _key(3.0, "seconds without a tracked body before the "
+                                            "patient counts as gone (the session pauses)",
+                                       minimum=0.5, maximum=60.0)
     patient_absent_timeout: float = _key(60.0, "seconds without the patient (or the sensor) "
                                                "before the session ends", minimum=1.0)
+    no_repetition_timeout: float = _key(180.0, "seconds of watching without a repetition "
+                                               "before the session ends", minimum=10.0)
 
 
 @dataclass(frozen=True)

@@ -7,12 +7,15 @@ exercise cues, session talk), each entry a table with one string per language:
     en = "Raise your right arm, straight."
     fr = "Levez le bras droit, tendu."
 
-Strings may hold ``{fields}`` filled in by ``text(name, **fields)``. All files are merged; a
-name defined twice, or an entry missing a language, is an error naming the file and key.
+Strings may hold ``{fields}`` filled in by ``text(name, **fields)``, and a word that agrees
+with a number as ``{field:singular/plural}`` ("{count} {count:repetition/repetitions}"):
+one is singular in English, zero and one in French. All files are merged; a name defined
+twice, or an entry missing a language, is an error naming the file and key.
 """
 
 from __future__ import annotations
 
+import string
 import tomllib
 from pathlib import Path
 
@@ -21,6 +24,20 @@ from poppy_coach.paths import DATA_DIR
 
 LANGUAGES = ("en", "fr")
 PHRASES_DIR = DATA_DIR / "phrases"
+_SINGULAR = {"en": lambda n: abs(n) == 1, "fr": lambda n: abs(n) < 2}
+
+
+class _AgreeingFormatter(string.Formatter):
+    """str.format, plus ``{n:singular/plural}`` choosing the word that agrees with n."""
+
+    def __init__(self, language: str):
+        self._singular = _SINGULAR[language]
+
+    def format_field(self, value: object, format_spec: str) -> str:
+        if "/" in format_spec and isinstance(value, (int, float)):
+            singular, plural = format_spec.split("/", 1)
+            return singular if self._singular(value) else plural
+        return super().format_field(value, format_spec)
 
 
 class PhraseBook:
@@ -32,6 +49,7 @@ class PhraseBook:
                                    f"(choose one of {', '.join(LANGUAGES)})")
         self.language = language
         self._entries = entries
+        self._formatter = _AgreeingFormatter(language)
 
     @classmethod
     def load(cls, language: str = "en", directory: Path = PHRASES_DIR) -> "PhraseBook":
@@ -48,7 +66,7 @@ class PhraseBook:
             template = self._entries[name][self.language]
         except KeyError:
             raise InputError(None, f"no phrase named {name!r}") from None
-        return template.format(**fields)
+        return self._formatter.format(template, **fields)
 
 
 def load_entries(directory: Path = PHRASES_DIR) -> dict[str, dict[str, str]]:

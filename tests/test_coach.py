@@ -611,14 +611,17 @@ def test_settings_from_the_configuration():
     from poppy_coach.config import parse_config
     config, errors = parse_config({"session": {
         "praise_threshold": 85.0, "replay_threshold": 25.0, "same_error_replays": 2,
-        "patient_absent_timeout": 90.0, "patient": "P-017",
+        "patient_absent_timeout": 90.0, "patient": "P-017", "patient_absent_after": 4.0,
+        "no_repetition_timeout": 120.0,
         "programme": [{"exercise": "ELK", "repetitions": 4}]}})
     assert errors == []
-    settings = CoachSettings.from_config(config.session, absent_after_s=1.0)
-    assert settings == CoachSettings(programme=(ExercisePlan("ELK", 4),), patient="P-017",
-                                     praise_threshold=85.0, replay_threshold=25.0,
-                                     same_error_replays=2, patient_absent_timeout=90.0,
-                                     absent_after_s=1.0)
+    expected = CoachSettings(programme=(ExercisePlan("ELK", 4),), patient="P-017",
+                             praise_threshold=85.0, replay_threshold=25.0, same_error_replays=2,
+                             patient_absent_timeout=90.0, absent_after_s=4.0,
+                             no_repetition_timeout_s=120.0)
+    assert CoachSettings.from_config(config.session) == expected
+    overridden = CoachSettings.from_config(config.session, absent_after_s=1.0)
+    assert overridden.absent_after_s == 1.0 and overridden.no_repetition_timeout_s == 120.0
 
 
 def test_records_written_by_the_real_session_records_read_back(tmp_path):

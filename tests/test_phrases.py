@@ -49,3 +49,13 @@ SESSION_NEEDS = ["session_start", "intro_ctk", "intro_elk", "intro_rtk", "your_t
 def test_session_phrases_present():
     book = PhraseBook.load("en")
     assert [n for n in SESSION_NEEDS if n not in book] == []
+
+
+@pytest.mark.parametrize("language, count, expected", [
+    ("en", 1, "1 repetition"), ("en", 0, "0 repetitions"), ("en", 3, "3 repetitions"),
+    ("fr", 1, "1 répétition"), ("fr", 0, "0 répétition"), ("fr", 3, "3 répétitions"),
+])
+def test_words_agree_with_their_number(language, count, expected):
+    book = PhraseBook.load(language)
+    text = book.text("exercise_summary", count=count, score=80, best=90)
+    assert expected in text

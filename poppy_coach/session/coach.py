@@ -180,12 +180,15 @@ class CoachSettings:
     @classmethod
     def from_config(cls, session: Any, **overrides: Any) -> "CoachSettings":
         """From a ``poppy_coach.config.SessionConfig``."""
-        return cls(programme=tuple(ExercisePlan(e.exercise, e.repetitions)
-                                   for e in session.programme),
-                   patient=session.patient, praise_threshold=session.praise_threshold,
-                   replay_threshold=session.replay_threshold,
-                   same_error_replays=session.same_error_replays,
-                   patient_absent_timeout=session.patient_absent_timeout, **overrides)
+        settings = dict(programme=tuple(ExercisePlan(e.exercise, e.repetitions)
+                                        for e in session.programme),
+                        patient=session.patient, praise_threshold=session.praise_threshold,
+                        replay_threshold=session.replay_threshold,
+                        same_error_replays=session.same_error_replays,
+                        absent_after_s=session.patient_absent_after,
+                        patient_absent_timeout=session.patient_absent_timeout,
+                        no_repetition_timeout_s=session.no_repetition_timeout)
+        return cls(**(settings | overrides))
 
 
 class State(Enum):
