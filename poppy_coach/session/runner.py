@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import logging
 import queue
+import threading
 import time
+from collections.abc import Callable
 
 from poppy_coach.session.coach import Coach, Frame, Input
 
@@ -23,6 +25,9 @@ MAX_QUEUED_FRAMES = 64
 class CoachRunner:
     def __init__(self) -> None:
         self._inbox: queue.SimpleQueue[Input] = queue.SimpleQueue()
+        # The receiver's thread counts up, the coach's counts down: a lost update would let
+        # the count drift until every frame is dropped, hence the lock.
+        self._frames_lock = threading.Lock()
         self._queued_frames = 0
         self.dropped_frames = 0
         self.errors = 0
@@ -31,10 +36,11 @@ class CoachRunner:
     def post(self, item: Input) -> None:
         """Hand an input to the coach; any thread, never blocks."""
         if isinstance(item, Frame):
-            if self._queued_frames >= MAX_QUEUED_FRAMES:
-                self.dropped_frames += 1
-                return
-            self._queued_frames += 1
+            with self._frames_lock:
+                if self._queued_frames >= MAX_QUEUED_FRAMES:
+                    self.dropped_frames += 1
+                    return
+                self._queued_frames += 1
         self._inbox.put(item)
 
     def step(self, timeout: float = 0.05) -> None:
@@ -43,12 +49,12 @@ class CoachRunner:
         while True:
             left = deadline - time.monotonic()
             try:
-                item = self._inbox.get(timeout=max(left, 0.0)) if left > 0 else \
-                    self._inbox.get_nowait()
+                item = self._inbox.get(timeout=left) if left > 0 else self._inbox.get_nowait()
             except queue.Empty:
                 break
             if isinstance(item, Frame):
-                self._queued_frames -= 1
+                with self._frames_lock:
+                    self._queued_frames -= 1
             self._guarded(self.coach.handle, item)
         self._guarded(self.coach.tick)
 
@@ -56,7 +62,7 @@ class CoachRunner:
         """Handle whatever is waiting, without waiting for more."""
         self.step(0.0)
 
-    def _guarded(self, call, *args) -> None:
+    def _guarded(self, call: Callable[..., None], *args: Input) -> None:
         # Nothing an input does may kill the service: log it, end the session safely.
         try:
             call(*args)
