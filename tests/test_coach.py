@@ -534,6 +534,15 @@ def test_long_press_teaches_and_a_press_saves():
     assert rig.records.logs == []  # teaching is not a patient session
 
 
+def test_teaching_that_recorded_nothing_says_so():
+    rig = Rig()
+    rig.robot.teach_stop = lambda: ""  # CoachRobot's answer when nothing moved
+    rig.coach.handle(Press("long"))
+    rig.coach.handle(Press("short"))
+    assert rig.coach.state is State.IDLE
+    assert rig.voice.said == ["teach_start", "teach_nothing"]
+
+
 def test_very_long_press_while_teaching_saves_and_stops():
     rig = Rig()
     rig.coach.handle(Press("long"))

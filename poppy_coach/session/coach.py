@@ -62,7 +62,7 @@ class Robot(Protocol):
         """Make the arms compliant and record what the therapist's hands do."""
 
     def teach_stop(self) -> str:
-        """Stop recording, save the move, return its name."""
+        """Stop recording, save the move, return its name ("" when nothing was saved)."""
 
 
 class Voice(Protocol):  # poppy_coach.voice.Voice
@@ -371,8 +371,12 @@ class Coach:
 
     def _stop_teaching(self) -> None:
         name = self.robot.teach_stop()
-        self.voice.say_phrase("teach_saved", move=name)
-        self._emit("move_taught", move=name)
+        if name:
+            self.voice.say_phrase("teach_saved", move=name)
+            self._emit("move_taught", move=name)
+        else:  # nothing moved, or the recording failed (the robot logged why)
+            self.voice.say_phrase("teach_nothing")
+            self._emit("nothing_taught")
         self._set(State.IDLE)
 
     # -- the session ----------------------------------------------------------------------
