@@ -59,3 +59,14 @@ def test_nothing_taught_gives_no_name(robot, tmp_path):  # noqa: F811
     time.sleep(0.2)
     assert coach_robot.teach_stop() == "" and list(tmp_path.iterdir()) == []
 
+
+
+def test_a_move_that_cannot_be_saved_gives_no_name(robot, tmp_path):  # noqa: F811
+    not_a_dir = tmp_path / "motions"
+    not_a_dir.write_text("a file where the motions directory should be")
+    coach_robot = CoachRobot(robot, motions_dir=not_a_dir, teach_parts=("right_arm",))
+    coach_robot.teach_start()
+    hands = Hands(robot, lambda t: {"r_shoulder_y": -40.0 * math.sin(math.pi * t / 1.5)}, 1.5)
+    hands.start()
+    hands.join()
+    assert coach_robot.teach_stop() == ""

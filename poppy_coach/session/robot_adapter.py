@@ -96,5 +96,9 @@ class CoachRobot:
             log.error("teaching failed: %s", e)
             return ""
         name = f"taught-{time.strftime('%Y%m%d-%H%M%S')}"
-        save_move(move, name, self.motions_dir)
+        try:
+            save_move(move, name, self.motions_dir)
+        except OSError as e:  # a full or read-only disk: the coach says nothing was saved
+            log.error("cannot save the taught move %s in %s: %s", name, self.motions_dir, e)
+            return ""
         return name
