@@ -144,7 +144,8 @@ class Cue:
 
 @dataclass(frozen=True)
 class DemoDone:
-    pass
+    """The robot's demonstration ended; ``demo_id`` tells which one (None: the current)."""
+    demo_id: int | None = None
 
 
 @dataclass(frozen=True)
@@ -287,7 +288,7 @@ class Coach:
             if self.state is State.DEMONSTRATING:
                 self.voice.say_phrase(item.phrase)
         elif isinstance(item, DemoDone):
-            if getattr(item, "demo_id", self._demo_id) == self._demo_id:
+            if item.demo_id in (None, self._demo_id):
                 self._on_demo_done()
         elif isinstance(item, HostLost):
             self.host_present = False
@@ -432,7 +433,7 @@ class Coach:
         # demonstration that was stopped.
         self.robot.demonstrate(self._progress.plan.exercise,
                                on_cue=lambda phrase: self.post(Cue(phrase)),
-                               on_done=lambda: self.post(_DemoDoneOf(demo_id)))
+                               on_done=lambda: self.post(DemoDone(demo_id)))
 
     def _on_demo_done(self) -> None:
         if self.state is not State.DEMONSTRATING:
@@ -507,7 +508,7 @@ class Coach:
             "started_at": p.repetition_started_wall, "ended_at": time.time(),
             "global_score": score, "body_parts": dict(event.body_parts),
             "segments": list(event.segments), "error": error,
-            "occluded": dict(getattr(event, "occluded", {})),
+            "occluded": dict(event.occluded),
             "feedback": feedback.value,
             "advice_given": advice if (feedback is Feedback.ADVICE
                                        or p.advised_this_repetition) else None,
@@ -618,12 +619,6 @@ class Coach:
 
 # Ends that stop the motion at once and drop what was still to be said.
 _ABRUPT_ENDS = ("stopped", "safety", "shutdown", "error")
-
-
-@dataclass(frozen=True)
-class _DemoDoneOf(DemoDone):
-    """``DemoDone`` tagged with the demonstration it ends."""
-    demo_id: int = 0
 
 
 def _mean(values: Iterable[float]) -> float:
