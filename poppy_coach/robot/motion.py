@@ -128,7 +128,7 @@ class PlayHandle:
         except Exception as e:  # a motor or bus fault: stop safely, never kill the process
             self.error = e
             log.error("%s failed: %s", self.name, e)
-            self.robot.fault(f"{self.name}: {e}", exc=e, source=self)
+            self.robot.fault(f"{self.name}: {e}", source=self)
         finally:
             self._done.set()
             self.robot._motion_finished(self)

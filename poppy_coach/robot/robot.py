@@ -214,10 +214,10 @@ class Robot:
         if listener in self._fault_listeners:
             self._fault_listeners.remove(listener)
 
-    def fault(self, reason: str, exc: BaseException | None = None,
-              source: PlayHandle | None = None) -> None:
+    def fault(self, reason: str, source: PlayHandle | None = None) -> None:
         """A motor or bus failure: stop the motion, hold the posture if possible, report.
 
+        ``source`` is the motion that failed (from its own thread, so it is not waited for).
         Called from any thread; never raises.
         """
         log.error("robot fault: %s", reason)

@@ -96,7 +96,7 @@ class SafetyMonitor:
         try:
             readings = self.robot.temperatures()
         except Exception as e:
-            self.robot.fault(f"cannot read temperatures: {e}", exc=e)
+            self.robot.fault(f"cannot read temperatures: {e}")
             return
         hot: list[tuple[str, float]] = []
         for motor, value in readings.items():
