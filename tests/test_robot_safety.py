@@ -142,6 +142,31 @@ def test_motor_errors_reported_by_pypot_stop_the_robot_once(watched):
     assert len(stops) == 1 and "overload" in stops[0]
 
 
+def test_unreadable_temperatures_are_a_fault_once_per_outage(watched):
+    robot, warnings, stops = watched
+    motor = robot.pypot.head_z
+    original = type(motor)
+
+    class Mute(original):  # the motor stops answering temperature reads
+        @property
+        def present_temperature(self):
+            raise OSError("no status packet")
+
+    motor.__class__ = Mute
+    try:
+        assert wait_for(lambda: stops)
+        time.sleep(0.2)  # ten more checks
+        assert len(stops) == 1 and "cannot read temperatures" in stops[0]
+    finally:
+        motor.__class__ = original
+    time.sleep(0.1)  # read again: the next outage is reported anew
+    motor.__class__ = Mute
+    try:
+        assert wait_for(lambda: len(stops) == 2)
+    finally:
+        motor.__class__ = original
+
+
 @pytest.mark.parametrize("where", ["controller", "sub-controller"])
 def test_a_dead_sync_loop_is_a_lost_bus(watched, where):
     robot, warnings, stops = watched

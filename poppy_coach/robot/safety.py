@@ -59,6 +59,7 @@ class SafetyMonitor:
         self.glitches = 0
         self._warned: set[str] = set()
         self._bus_lost = False
+        self._unreadable = False  # temperatures could not be read (reported once)
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._callbacks: queue.Queue[tuple[Callable, tuple] | None] = queue.Queue()
@@ -96,8 +97,12 @@ class SafetyMonitor:
         try:
             readings = self.robot.temperatures()
         except Exception as e:
-            self.robot.fault(f"cannot read temperatures: {e}")
+            # once per outage: the check runs every period and each fault ends the session
+            if not self._unreadable:
+                self._unreadable = True
+                self.robot.fault(f"cannot read temperatures: {e}")
             return
+        self._unreadable = False
         hot: list[tuple[str, float]] = []
         for motor, value in readings.items():
             if value >= self.glitch_at:
