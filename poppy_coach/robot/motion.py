@@ -14,6 +14,7 @@ from collections.abc import Callable
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from poppy_coach.robot.moves import Move
     from poppy_coach.robot.robot import Robot
 
 log = logging.getLogger(__name__)
@@ -115,8 +116,7 @@ class PlayHandle:
         self._next = max(self._next + 1.0 / self.rate, now) if self._next else now + 1.0 / self.rate
         if self._stop.wait(self._next - now):
             raise MotionStopped
-        while not self._running.is_set():
-            self._running.wait(0.1)
+        self._running.wait()  # set again by resume() and by stop()
         if self._stop.is_set():
             raise MotionStopped
 
@@ -163,7 +163,7 @@ def run_approach(h: PlayHandle, target: dict[str, float], speed: float,
         h.tick()
 
 
-def run_move(h: PlayHandle, move, speed: float = 1.0,
+def run_move(h: PlayHandle, move: "Move", speed: float = 1.0,
              on_time: Callable[[float], None] | None = None, label: str = "move") -> None:
     """Play ``move`` from its recorded timestamps, ``speed`` times faster.
 
