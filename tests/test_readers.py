@@ -141,7 +141,7 @@ def _real_kinect_recordings():
 
 def test_derived_bone_axes_match_real_kinect_quaternions():
     """Derived orientations have the real Kinect joints' y axes (the bone), on every file."""
-    errors, twist = [], []
+    errors = []
     for rec in _real_kinect_recordings():
         derived = derive_orientations(rec.positions)
         assert np.nanmax(bone_axis_error_degrees(rec.positions, derived)) < 1.0
@@ -153,3 +153,15 @@ def test_derived_bone_axes_match_real_kinect_quaternions():
     mean_error = float(np.mean(np.concatenate(errors)))
     print(f"derived vs real Kinect bone axis: mean angular error {mean_error:.3f} degrees")
     assert mean_error < 1.0
+
+
+def test_text_already_read_is_not_read_again(tmp_path):
+    """The format is detected on the text the reader then parses: the file is read once."""
+    rec = read_recording(KERAAL)
+    write_recording(tmp_path / "a.jsonl", rec)
+    absent = tmp_path / "absent"
+    keraal = read_recording(absent, gzip.open(KERAAL, "rt").read())
+    native = read_recording(absent, (tmp_path / "a.jsonl").read_text())
+    for got in (keraal, native):
+        assert got.source == str(absent)
+        np.testing.assert_allclose(got.positions, rec.positions, atol=1e-6)

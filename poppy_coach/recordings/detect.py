@@ -6,16 +6,20 @@ from pathlib import Path
 
 from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.recordings.keraal import read_keraal
-from poppy_coach.recordings.kimore import read_kimore
+from poppy_coach.recordings.kimore import is_kimore, read_kimore
 from poppy_coach.recordings.native import is_native, read_native
 from poppy_coach.recordings.table import read_text
 
 
-def read_recording(path: str | Path) -> Recording:
-    """KERAAL .txt, KIMORE JointPosition*.csv[.gz] (with its siblings), or the native format."""
+def read_recording(path: str | Path, text: str | None = None) -> Recording:
+    """KERAAL .txt, KIMORE JointPosition*.csv[.gz] (with its siblings), or the native format.
+
+    ``text``: the file's text when the caller has already read it (it is read once).
+    """
     path = Path(path)
-    if path.name.startswith("JointPosition"):
+    if is_kimore(path):
         return read_kimore(path)
-    if is_native(read_text(path)[:4096]):
-        return read_native(path)
-    return read_keraal(path)
+    text = read_text(path) if text is None else text
+    if is_native(text):
+        return read_native(path, text)
+    return read_keraal(path, text=text)

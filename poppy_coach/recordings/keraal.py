@@ -19,8 +19,10 @@ KERAAL_FRAME_RATE = 20.0
 COLUMNS = N_JOINTS * 7
 
 
-def read_keraal(path: str | Path, frame_rate: float = KERAAL_FRAME_RATE) -> Recording:
-    values, _ = parse_rows(path, read_text(path), (COLUMNS,))
+def read_keraal(path: str | Path, frame_rate: float = KERAAL_FRAME_RATE, *,
+                text: str | None = None) -> Recording:
+    """A KERAAL file (``text``: its content, if already read) at ``frame_rate``."""
+    values, _ = parse_rows(path, read_text(path) if text is None else text, (COLUMNS,))
     joints = values.reshape(-1, N_JOINTS, 7)
     positions = joints[..., :3]
     orientations, derived = fill_missing_orientations(positions, joints[..., 3:])

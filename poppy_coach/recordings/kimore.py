@@ -20,11 +20,16 @@ _BODY = N_JOINTS * 4
 _TICKS_PER_SECOND = 1e7
 
 
+def is_kimore(path: str | Path) -> bool:
+    """KIMORE files are told by their names (the triple's position file is given)."""
+    return Path(path).name.startswith("JointPosition")
+
+
 def kimore_siblings(position_path: str | Path) -> tuple[Path, Path]:
     """The orientation and timestamp files next to a JointPosition file."""
     position_path = Path(position_path)
     name = position_path.name
-    if not name.startswith("JointPosition"):
+    if not is_kimore(position_path):
         raise RecordingError(position_path, "a KIMORE position file is named JointPosition*.csv")
     return (position_path.with_name(name.replace("JointPosition", "JointOrientation", 1)),
             position_path.with_name(name.replace("JointPosition", "TimeStamp", 1)))

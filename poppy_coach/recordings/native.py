@@ -75,12 +75,15 @@ class RecordingWriter:
         self.close()
 
 
-def is_native(text_start: str) -> bool:
-    return text_start.lstrip().startswith("{") and FORMAT in text_start.split("\n", 1)[0]
+def is_native(text: str) -> bool:
+    """Whether a file's text (or its start) is a native recording: its header names FORMAT."""
+    head = text[:4096].lstrip()
+    return head.startswith("{") and FORMAT in head.split("\n", 1)[0]
 
 
-def read_native(path: str | Path) -> Recording:
-    lines = read_text(path).splitlines()
+def read_native(path: str | Path, text: str | None = None) -> Recording:
+    """A native recording (``text``: its content, if already read)."""
+    lines = (read_text(path) if text is None else text).splitlines()
     try:
         header = json.loads(lines[0]) if lines else None
     except json.JSONDecodeError:

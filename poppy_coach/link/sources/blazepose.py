@@ -127,23 +127,25 @@ def mirror_image(landmarks: np.ndarray) -> np.ndarray:
     return lm
 
 
-def is_blazepose(path: str | Path) -> bool:
-    """True for a KERAAL BlazePose JSON file (a JSON object with ``positions``)."""
-    head = read_text(path)[:256].lstrip()
+def is_blazepose(text: str) -> bool:
+    """True for the text of a KERAAL BlazePose JSON file (a JSON object with ``positions``)."""
+    head = text[:256].lstrip()
     return head.startswith("{") and '"positions"' in head[:64]
 
 
 def read_blazepose(path: str | Path, frame_rate: float = KERAAL_FRAME_RATE, *,
-                   mirrored: bool = True, **camera) -> Recording:
+                   mirrored: bool = True, text: str | None = None, **camera: float
+                   ) -> Recording:
     """A KERAAL BlazePose file as a Kinect v2 recording (orientations derived).
 
     ``mirrored``: the video was a mirror image. KERAAL's are: measured against its Kinect
     recordings of the same executions, the one-sided ones (one arm at fault, ELK's one arm
     up) agree only once mirrored (docs/link.md). ``camera``: keyword arguments of
-    ``image_to_camera``. Frame numbers give the times.
+    ``image_to_camera``. Frame numbers give the times. ``text``: the file's content, if
+    already read.
     """
     try:
-        frames = json.loads(read_text(path))["positions"]
+        frames = json.loads(read_text(path) if text is None else text)["positions"]
         numbers = sorted(frames, key=int)
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
         raise RecordingError(path, f"not a BlazePose positions file ({e})") from None

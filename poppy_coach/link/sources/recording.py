@@ -9,15 +9,22 @@ from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.link.sources.base import Capture
 from poppy_coach.link.wire import Body
 from poppy_coach.recordings import read_recording
+from poppy_coach.recordings.kimore import is_kimore
+from poppy_coach.recordings.table import read_text
 
 RECORDED_BODY_ID = 1  # the recordings hold one person
 
 
 def read_any(path: str | Path) -> Recording:
-    """A recording file of any supported format, BlazePose JSON included."""
+    """A recording file of any supported format, BlazePose JSON included (read once)."""
     from poppy_coach.link.sources.blazepose import is_blazepose, read_blazepose
 
-    return read_blazepose(path) if is_blazepose(path) else read_recording(path)
+    if is_kimore(path):  # a triple of files, which its reader opens
+        return read_recording(path)
+    text = read_text(path)
+    if is_blazepose(text):
+        return read_blazepose(path, text=text)
+    return read_recording(path, text)
 
 
 class RecordingSource:
