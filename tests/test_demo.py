@@ -12,6 +12,7 @@ import pytest
 from poppy_coach.records import read_session
 from poppy_coach.session.demo import DEMO_REPETITIONS, demo_recordings
 from poppy_coach.session.models import model_path
+from poppy_coach.session.patient import SimulatedPatient
 from poppy_coach.voice import wav_duration
 
 pytest.importorskip("zenoh")
@@ -25,6 +26,25 @@ def test_demo_recordings_are_real_keraal_repetitions():
     recordings = demo_recordings("CTK")
     assert len(recordings) == len(DEMO_REPETITIONS["CTK"])
     assert all(150 <= len(r.timestamps) <= 220 for r in recordings)  # one repetition each
+
+
+def test_simulated_patient_waits_still_for_its_turn_then_performs_and_rests():
+    rec = demo_recordings("CTK")[0]
+    answers = iter([False, False])  # not yet, not yet, then the patient's turn for good
+    patient = SimulatedPatient([rec], turn=lambda: next(answers, True), speed=1e6,
+                               rest_seconds=0.5)
+    captures = []
+    for capture in patient.captures():
+        captures.append(capture)
+        if len(captures) == 2 + len(rec.timestamps) + 10 + 1:  # waits, repetition, rest, next
+            patient.close()
+    assert len(captures) == 2 + len(rec.timestamps) + 10 + 1  # close() ends the stream
+    assert [c.time for c in captures[:3]] == [0.0, 0.05, 0.1]  # 20 Hz, whatever the speed
+    bodies = [c.bodies[0].positions for c in captures]
+    assert all((b == rec.positions[0]).all() for b in bodies[:2])  # still, in view
+    assert all((b == p).all() for b, p in zip(bodies[2:], rec.positions))
+    assert all((b == rec.positions[-1]).all() for b in bodies[-11:-1])  # resting
+    assert patient.performed == [rec.source, rec.source]
 
 
 def test_demo_falls_back_to_the_tests_copies_without_shared_data(monkeypatch, tmp_path):

@@ -36,29 +36,25 @@ class SimulatedPatient:
         self._stop = threading.Event()
 
     def captures(self) -> Iterator[Capture]:
-        t = 0.0
         dt = 1.0 / self.frame_rate
+        for i, body in enumerate(self._bodies()):
+            yield Capture(i * dt, (body,))
+            if self._stop.wait(dt / self.speed):
+                return
+
+    def _bodies(self) -> Iterator[Body]:
+        """The patient's body at each frame: still until their turn, a repetition, a rest."""
         n = 0
-        while not self._stop.is_set():
+        while True:
             rec = self.repetitions[n % len(self.repetitions)]
-            still = _frame(rec, 0)
             while not self.turn():  # waiting, in view, still
-                yield Capture(t, (still,))
-                t += dt
-                if self._stop.wait(dt / self.speed):
-                    return
+                yield _frame(rec, 0)
             self.performed.append(rec.source)
             for i in range(len(rec.timestamps)):
-                yield Capture(t, (_frame(rec, i),))
-                t += dt
-                if self._stop.wait(dt / self.speed):
-                    return
+                yield _frame(rec, i)
             end = _frame(rec, len(rec.timestamps) - 1)
             for _ in range(round(self.rest_seconds * self.frame_rate)):  # rest after it
-                yield Capture(t, (end,))
-                t += dt
-                if self._stop.wait(dt / self.speed):
-                    return
+                yield end
             n += 1
 
     def close(self) -> None:
