@@ -108,3 +108,8 @@ def test_bad_keraal_files_name_the_fault(tmp_path):
         "description": {"0": "chante.mp3"}}))
     with pytest.raises(MotionError, match=r"xKine.json: description\['0'\]: unknown cue"):
         import_keraal(tmp_path, tmp_path / "out")
+    (tmp_path / "exo" / "xKine.json").write_text(json.dumps({
+        "nb_fichiers": 1, "fichier1": {"namefile": "m", "pause": 0, "vitesse": 5},
+        "description": {"start": "inspire.mp3"}}))
+    with pytest.raises(MotionError, match=r"xKine.json: description\['start'\]: a cue's key"):
+        import_keraal(tmp_path, tmp_path / "out")

@@ -135,8 +135,15 @@ def read_keraal_exercise(path: str | Path, nb_temps: dict[str, int]) -> Exercise
         segments.append((move, 0.0, vitesse / NORMAL_VITESSE, nb_temps[move]))
         if pause:
             segments.append((None, float(pause), 1.0, int(round(pause))))
+    description = doc.get("description", {})
+    if not isinstance(description, dict):
+        raise MotionError(path, "must map timeline steps to cue sounds", where="key 'description'")
+    for key in description:
+        if not key.isdigit():
+            raise MotionError(path, "a cue's key is its step on the timeline (0, 1, ...)",
+                              where=f"description[{key!r}]")
     cues: list[list[Cue]] = [[] for _ in segments]
-    for key, sound in sorted(doc.get("description", {}).items(), key=lambda kv: int(kv[0])):
+    for key, sound in sorted(description.items(), key=lambda kv: int(kv[0])):
         name = str(sound).removesuffix(".mp3")
         if name not in CUE_PHRASES:
             raise MotionError(path, f"unknown cue {sound!r} (add it to CUE_PHRASES)",
