@@ -93,6 +93,10 @@ def test_encode_refuses_what_decode_would_reject():
         encode(0, 0.0, 0.0, [bad])
     with pytest.raises(FrameError):
         encode(0, 0.0, 0.0, [_synthetic_body(i, rng) for i in range(wire.MAX_BODIES + 1)])
+    for capture, send in ((float("nan"), 0.0), (0.0, float("inf"))):
+        with pytest.raises(FrameError) as err:
+            encode(0, capture, send, [body])
+        assert err.value.reason == "not_finite"
 
 
 def _decodes_cleanly(data: bytes) -> None:

@@ -112,5 +112,5 @@ class Host:
                 log.warning("host: capture %d not sent: %s", seq, e)
                 continue
             stamp_send_time(data, time.time())
-            publisher.put(bytes(data))
+            publisher.put(data)  # a bytearray is a payload too: bytes(data) was one copy more
             self.stats.published += 1

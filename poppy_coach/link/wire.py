@@ -103,9 +103,11 @@ class WireFrame:
 
 
 def encode(seq: int, capture_time: float, send_time: float, bodies: Sequence[Body]) -> bytes:
-    """The bytes of one frame. Raises FrameError if the bodies would not decode."""
+    """The bytes of one frame. Raises FrameError for anything ``decode`` would reject."""
     if len(bodies) > MAX_BODIES:
         raise FrameError("body_count", f"{len(bodies)} bodies, at most {MAX_BODIES}", seq=seq)
+    if not (np.isfinite(capture_time) and np.isfinite(send_time)):
+        raise FrameError("not_finite", "capture or send time not finite", seq=seq)
     records = np.zeros(len(bodies), dtype=BODY_DTYPE)
     if bodies:
         records["id"] = [body.id for body in bodies]
