@@ -13,7 +13,7 @@ import time
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.skeleton import N_JOINTS, Joint, Tracking
+from poppy_coach.analysis.skeleton import N_JOINTS, Tracking
 from poppy_coach.link.host import Host
 from poppy_coach.link.receiver import Receiver, ReceiverSettings
 from poppy_coach.link.recorder import record
@@ -165,6 +165,12 @@ class RawPublisher:
         self.session.close()
 
 
+def _wait_received(receiver: Receiver, n: int) -> None:
+    deadline = time.monotonic() + WAIT
+    while receiver.stats.received < n and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+
 def test_bad_duplicate_out_of_order_and_late_frames_are_dropped_and_counted(port):
     events = Events()
     gaps = []
@@ -182,9 +188,7 @@ def test_bad_duplicate_out_of_order_and_late_frames_are_dropped_and_counted(port
             raw.put(6, body, send_delay=5.0)  # five seconds late
             raw.put(7, [])  # nobody in view
             raw.put(8, body)
-            deadline = time.monotonic() + WAIT
-            while receiver.stats.received < 10 and time.monotonic() < deadline:
-                time.sleep(0.01)
+            _wait_received(receiver, 10)
         finally:
             raw.close()
         stats = receiver.stats
@@ -209,9 +213,7 @@ def test_the_tracked_body_is_followed_by_id(port):
             time.sleep(0.5)
             raw.put(3, [_body(11, tracked=25)])  # 22 gone long enough: follow 11
             raw.put(4, [_body(33, tracked=25, z=1.0), _body(11, tracked=3)])
-            deadline = time.monotonic() + WAIT
-            while receiver.stats.received < 5 and time.monotonic() < deadline:
-                time.sleep(0.01)
+            _wait_received(receiver, 5)
         finally:
             raw.close()
         stats = receiver.stats
@@ -278,7 +280,6 @@ def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path)
     np.testing.assert_allclose(saved.positions, recording.positions, atol=1e-6)
     np.testing.assert_allclose(saved.orientations, recording.orientations, atol=1e-6)
     np.testing.assert_array_equal(saved.tracking, recording.tracking)
-    assert saved.positions[:, Joint.Head].shape == (recording.n_frames, 3)
 
 
 def test_a_steady_delay_is_accepted_after_a_while(port):
@@ -294,9 +295,7 @@ def test_a_steady_delay_is_accepted_after_a_while(port):
             raw.put(0, body)
             for seq in (1, 2, 3, 4):
                 raw.put(seq, body, send_delay=5.0)
-            deadline = time.monotonic() + WAIT
-            while receiver.stats.received < 5 and time.monotonic() < deadline:
-                time.sleep(0.01)
+            _wait_received(receiver, 5)
         finally:
             raw.close()
     assert [f.seq for f in events.frames] == [0, 3, 4]

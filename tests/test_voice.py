@@ -7,6 +7,7 @@ import wave
 
 import pytest
 
+from poppy_coach.errors import InputError
 from poppy_coach.phrases import PhraseBook
 from poppy_coach.voice import Voice, wav_duration
 
@@ -92,7 +93,7 @@ def test_engine_none_is_mute_and_close_drops_the_queue():
 
 def test_unknown_phrase_is_a_clear_error():
     with Voice("en", engine="none") as voice:
-        with pytest.raises(Exception, match="no_such_phrase"):
+        with pytest.raises(InputError, match="no_such_phrase"):
             voice.say_phrase("no_such_phrase")
 
 
