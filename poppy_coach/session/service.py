@@ -74,8 +74,9 @@ class CoachService:
         if self.voice is None:
             self.voice = Voice.from_config(cfg)
             self._closers.append(("voice", self.voice.close))
-        if self.voice.mute:
-            log.warning("the robot is mute: %s", self.voice.mute_reason)
+        if self.voice.mute:  # said at once: a start-up that fails later is mute too
+            log.warning("%s", self.voice.phrases.text("mute_notice",
+                                                      reason=self.voice.mute_reason))
         records = SessionRecords(cfg.records.data_dir, robot=cfg.link.robot)
         self.robot = self._open_robot()
         self._open_link()
@@ -92,10 +93,7 @@ class CoachService:
         self.runner.coach = Coach(coach_robot, self.voice, assessor_for, records,
                                   self.settings, publisher=self.publisher,
                                   post=self.runner.post, on_state=self.notifier.status)
-        if self.voice.mute:
-            log.info("mute notice: %s", self.voice.phrases.text(
-                "mute_notice", reason=self.voice.mute_reason))
-        else:
+        if not self.voice.mute:
             self.voice.say_phrase("ready")
         self.notifier.ready(f"ready: {len(self.settings.programme)} exercises, "
                             f"robot {'dummy' if self.robot.simulated else 'real'}")
