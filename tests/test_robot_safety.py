@@ -275,3 +275,14 @@ def test_start_up_retries_the_bus_then_names_the_missing_motors(monkeypatch):
                         lambda config, **kw: flaky_bus({"controllers": {}}, **kw))
     with pytest.raises(RobotError, match=r"/dev/ttyFAKE.*after 2 attempts.*motors \(45, 46\)"):
         open_robot(None, port="/dev/ttyFAKE", retries=2, retry_delay=0.0)
+
+
+def test_a_rest_posture_naming_unknown_motors_says_so(caplog):
+    with caplog.at_level(logging.WARNING):
+        r = open_robot("dummy", monitor=False, rest_posture={"r_shouldr_y": 10.0,
+                                                              "head_z": 5.0})
+    try:
+        assert "no motors r_shouldr_y" in caplog.text
+        assert r.rest_posture["head_z"] == 5.0 and "r_shouldr_y" not in r.rest_posture
+    finally:
+        r.close()

@@ -54,6 +54,10 @@ class Robot:
             name: (float(min(m.angle_limit)), float(max(m.angle_limit)))
             for name, m in self._motors.items()}
         self.rest_posture = {m: 0.0 for m in self.motors}
+        unknown = sorted(set(rest_posture or {}) - set(self._motors))
+        if unknown:  # a typo in the configuration would otherwise go unnoticed
+            log.warning("rest posture: this robot has no motors %s; they are left out",
+                        ", ".join(unknown))
         self.rest_posture.update({m: float(v) for m, v in (rest_posture or {}).items()
                                   if m in self._motors})
         self.approach_speed = float(approach_speed)
