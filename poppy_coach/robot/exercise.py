@@ -100,15 +100,10 @@ class Exercise:
         names = set(self.instructions) | {c.phrase for s in self.steps for c in s.cues}
         return names | {swap_sides(n) for n in names}
 
-    def duration(self, directory: str | Path = MOTIONS_DIR, speed: float = 1.0) -> float:
-        """Seconds of motion and pauses (without the approach to the first frame)."""
-        total = 0.0
-        for s in self.steps:
-            if s.move:
-                total += load_move(s.move, directory).duration / s.speed
-            else:
-                total += s.pause
-        return total / speed
+    def duration(self, directory: str | Path = MOTIONS_DIR) -> float:
+        """Seconds of motion and pauses at speed 1 (without the approaches to the moves)."""
+        return sum(load_move(s.move, directory).duration / s.speed if s.move else s.pause
+                   for s in self.steps)
 
 
 def swap_sides(phrase: str) -> str:
