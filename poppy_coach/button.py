@@ -23,6 +23,11 @@ import threading
 import time
 from typing import IO, TYPE_CHECKING, Any, Callable
 
+from poppy_coach.link.keys import control_key
+
+__all__ = ["KeyboardControl", "PressHandlers", "PressKind", "RemoteControl", "SessionButton",
+           "classify_press", "control_key"]
+
 if TYPE_CHECKING:
     from poppy_coach.config import ButtonConfig
 
@@ -40,11 +45,6 @@ REMOTE_COMMANDS = {"start": PressKind.SHORT, "teach": PressKind.LONG, "stop": Pr
                    **{kind.value: kind for kind in PressKind}}
 KEYBOARD_COMMANDS = {"": PressKind.SHORT, "t": PressKind.LONG, "l": PressKind.LONG,
                      "s": PressKind.VERY_LONG, "q": PressKind.VERY_LONG}
-
-
-def control_key(site: str, robot: str) -> str:
-    """The zenoh key a remote control publishes "start", "stop" or "teach" on."""
-    return f"poppy-coach/{site}/{robot}/control"
 
 
 class PressHandlers:

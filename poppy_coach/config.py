@@ -20,11 +20,13 @@ import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import tomli_w
 
 from poppy_coach.errors import ConfigError
+from poppy_coach.link.keys import name_problem
+from poppy_coach.records import pseudonym_problem
 
 DEFAULT_PATH = Path("/etc/poppy-coach/config.toml")
 ENV_VAR = "POPPY_COACH_CONFIG"
@@ -32,9 +34,12 @@ LANGUAGES = ("en", "fr")
 
 
 def _key(default: Any, doc: str, *, choices: tuple | None = None, minimum: float | None = None,
-         maximum: float | None = None, path: bool = False) -> Any:
-    """A documented key; mutable defaults are copied per instance."""
-    meta = {"doc": doc, "choices": choices, "minimum": minimum, "maximum": maximum, "path": path}
+         maximum: float | None = None, path: bool = False,
+         check: Callable[[Any], str | None] | None = None) -> Any:
+    """A documented key; mutable defaults are copied per instance. ``check(value)`` says
+    what is wrong with a value (None when it is right)."""
+    meta = {"doc": doc, "choices": choices, "minimum": minimum, "maximum": maximum, "path": path,
+            "check": check}
     if isinstance(default, (list, dict)):
         return field(default_factory=lambda: copy.deepcopy(default), metadata=meta)
     return field(default=default, metadata=meta)
@@ -70,8 +75,10 @@ class LinkConfig:
     listen: list[str] = _key([], 'zenoh endpoints to listen on, e.g. "tcp/0.0.0.0:7447"')
     scouting: bool = _key(False, "zenoh multicast scouting (off: explicit endpoints work on "
                                  "every network)")
-    site: str = _key("clinic", "site name, the first part of every zenoh key")
-    robot: str = _key("poppy", "robot name, the second part of every zenoh key")
+    site: str = _key("clinic", "site name, the first part of every zenoh key",
+                     check=name_problem)
+    robot: str = _key("poppy", "robot name, the second part of every zenoh key",
+                      check=name_problem)
     host_lease: float = _key(2.5, "seconds without the Kinect host's liveliness before it "
                                   "counts as gone", minimum=0.5, maximum=60.0)
 
@@ -82,7 +89,8 @@ class SessionConfig:
         [ExerciseEntry("CTK", 3), ExerciseEntry("ELK", 3), ExerciseEntry("RTK", 3)],
         "the exercises of a session, in order ([[session.programme]] tables)")
     language: str = _key("fr", "language the robot speaks to the patient", choices=LANGUAGES)
-    patient: str = _key("patient", "patient pseudonym written in the records (never a name)")
+    patient: str = _key("patient", "patient pseudonym written in the records (never a name)",
+                        check=pseudonym_problem)
     praise_threshold: float = _key(80.0, "a repetition scoring at least this (percent) is "
                                          "praised", minimum=0.0, maximum=100.0)
     replay_threshold: float = _key(30.0, "a repetition scoring below this (percent) makes "
@@ -299,6 +307,9 @@ def _convert(hint: Any, meta: Any, raw: Any, name: str, path: Any, base: Path,
         if optional:
             allowed = '"" or ' + allowed
         raise fail(f"must be one of {allowed}, not {raw!r}")
+    problem = meta.get("check") and meta["check"](value)
+    if problem:
+        raise fail(f"{problem}, not {raw!r}")
     return value
 
 

@@ -44,10 +44,18 @@ class EmptySessionError(RecordsError):
     """A record file without a whole header: the power went off as the session started."""
 
 
-def check_pseudonym(patient: str) -> str:
+def pseudonym_problem(patient: object) -> str | None:
+    """Why ``patient`` cannot be a pseudonym (it goes into a file name), or None."""
     if not isinstance(patient, str) or not _PSEUDONYM.fullmatch(patient):
-        raise InputError(None, f"patient pseudonym {patient!r} must be 1-64 letters, digits "
-                               "or '-' (starting with a letter or digit)")
+        return "must be 1-64 letters, digits or '-' (starting with a letter or digit)"
+    return None
+
+
+def check_pseudonym(patient: str) -> str:
+    """``patient``, or an InputError saying why it is not a pseudonym."""
+    problem = pseudonym_problem(patient)
+    if problem:
+        raise InputError(None, f"patient pseudonym {patient!r} {problem}")
     return patient
 
 

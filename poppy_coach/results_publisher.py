@@ -16,15 +16,14 @@ import re
 from datetime import datetime, timezone
 from typing import Any
 
+from poppy_coach.link.keys import results_prefix
 from poppy_coach.records import to_json
+
+__all__ = ["FORMAT", "PublishedRecords", "ResultsPublisher", "VERSION", "results_prefix"]
 
 FORMAT = "poppy-coach-result"
 VERSION = 1
 log = logging.getLogger(__name__)
-
-
-def results_prefix(site: str, robot: str) -> str:
-    return f"poppy-coach/{_chunk(site)}/{_chunk(robot)}/results"
 
 
 class ResultsPublisher:
@@ -99,7 +98,7 @@ class PublishedRecords:
 
 
 def _chunk(text: str) -> str:
-    """One zenoh key chunk: no '/', and none of the wildcard or special characters."""
+    """A session id as one zenoh key chunk: separators and special characters become '-'."""
     chunk = re.sub(r"[/*$#?\s]+", "-", str(text)).strip("-")
     if not chunk:
         raise ValueError(f"{text!r} cannot name a zenoh key chunk")

@@ -158,3 +158,17 @@ def test_documentation_lists_every_key_with_its_default():
                 continue
             assert f"| `{f.name}` | `{cfg._toml_value(cfg._default(f))}` |" in doc, \
                 f"{name}.{f.name}"
+
+
+def test_names_in_zenoh_keys_and_file_names_are_checked_at_start_up(tmp_path):
+    path = write(tmp_path, """
+        [link]
+        site = "lyon/est"
+        robot = "poppy 2"
+        [session]
+        patient = "Jean Dupont"
+        """)
+    found = messages(path)
+    assert [m.split(": ")[1] for m in found] == ["key link.site", "key link.robot",
+                                                 "key session.patient"]
+    assert "'lyon/est'" in found[0] and "'Jean Dupont'" in found[2]

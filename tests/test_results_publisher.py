@@ -6,6 +6,7 @@ import time
 import numpy as np
 import pytest
 
+from poppy_coach.errors import ConfigError
 from poppy_coach.records import SessionRecords
 from poppy_coach.results_publisher import (FORMAT, PublishedRecords, ResultsPublisher,
                                           results_prefix)
@@ -31,7 +32,7 @@ def test_repetitions_and_summary_on_their_keys(session):
         lambda s: received.append((str(s.key_expr), str(s.encoding),
                                    json.loads(s.payload.to_string()))))
     try:
-        publisher = ResultsPublisher(session, "lyon", "poppy 2")
+        publisher = ResultsPublisher(session, "lyon", "poppy2")
         publisher.begin_session("p042_2026-03-14_093005", patient="p042")
         keys = [publisher.publish("repetition", {"exercise": "CTK", "repetition": n,
                                                  "global_score": np.float64(s)})
@@ -42,7 +43,7 @@ def test_repetitions_and_summary_on_their_keys(session):
             time.sleep(0.02)
     finally:
         sub.undeclare()
-    prefix = "poppy-coach/lyon/poppy-2/results/p042_2026-03-14_093005"
+    prefix = "poppy-coach/lyon/poppy2/results/p042_2026-03-14_093005"
     assert keys == [f"{prefix}/1", f"{prefix}/2", f"{prefix}/summary"]
     assert [k for k, _, _ in received] == keys
     assert all(e.startswith("application/json") for _, e, _ in received)
@@ -52,7 +53,7 @@ def test_repetitions_and_summary_on_their_keys(session):
     assert received[2][2]["kind"] == "session"
     # the summary closes the session: the next result starts a new one, named by time
     key = publisher.publish("repetition", {"exercise": "ELK"})
-    assert key.startswith(results_prefix("lyon", "poppy 2")) and key.endswith("/1")
+    assert key.startswith(results_prefix("lyon", "poppy2")) and key.endswith("/1")
     assert "p042" not in key
 
 
@@ -67,10 +68,12 @@ def test_publishing_never_raises():
         publisher.publish("bogus", {})
 
 
-def test_key_chunks_are_sanitised():
-    assert results_prefix("a/b", "r*1") == "poppy-coach/a-b/r-1/results"
-    with pytest.raises(ValueError):
-        results_prefix("//", "x")
+def test_bad_site_or_robot_names_are_refused_as_on_every_key():
+    # the same rule as the skeleton and control keys: a robot's keys all share one prefix
+    assert results_prefix("a", "r1") == "poppy-coach/a/r1/results"
+    for site, robot in (("a/b", "r1"), ("a", "r*1"), ("", "x"), ("a", "poppy 2")):
+        with pytest.raises(ConfigError, match="link.site|link.robot"):
+            results_prefix(site, robot)
 
 
 def test_published_records_name_the_session_after_the_record_file(tmp_path):

@@ -2,8 +2,7 @@
 
 Peer mode with explicit endpoints and multicast scouting off by default: it works on any
 network (clinic Wi-Fi often blocks multicast) and nothing answers that was not asked for.
-Every key is namespaced ``poppy-coach/<site>/<robot>/...`` so that several robots share a
-network without hearing each other.
+The keys (``poppy_coach.link.keys``) are re-exported here.
 """
 
 from __future__ import annotations
@@ -15,31 +14,10 @@ import zenoh
 
 from poppy_coach.config import LinkConfig
 from poppy_coach.errors import ConfigError
+from poppy_coach.link.keys import host_token_key, host_token_pattern, skeleton_key
 
-PREFIX = "poppy-coach"
-_FORBIDDEN = set("/*$?#@ ")
-
-
-def _name(value: str, what: str) -> str:
-    if not value or _FORBIDDEN & set(value):
-        raise ConfigError(None, f"{what} {value!r} must be non-empty, without any of "
-                                f"{''.join(sorted(_FORBIDDEN))!r}", where=f"link.{what}")
-    return value
-
-
-def skeleton_key(site: str, robot: str) -> str:
-    """Where the host publishes skeleton frames."""
-    return f"{PREFIX}/{_name(site, 'site')}/{_name(robot, 'robot')}/skeleton"
-
-
-def host_token_key(site: str, robot: str, host_id: str) -> str:
-    """The liveliness token of one host process (``host_id``: its zenoh session id)."""
-    return f"{PREFIX}/{_name(site, 'site')}/{_name(robot, 'robot')}/host/{host_id}"
-
-
-def host_token_pattern(site: str, robot: str) -> str:
-    """Matches the liveliness tokens of every host of this robot."""
-    return f"{PREFIX}/{_name(site, 'site')}/{_name(robot, 'robot')}/host/*"
+__all__ = ["free_tcp_port", "host_token_key", "host_token_pattern", "loopback_link",
+           "open_session", "skeleton_key", "zenoh_config"]
 
 
 def zenoh_config(link: LinkConfig, *, lease: float | None = None) -> zenoh.Config:
