@@ -65,11 +65,13 @@ class DurableAppender:
     readers (it does not parse) and ignored with a warning.
     """
 
-    def __init__(self, path: str | os.PathLike):
+    def __init__(self, path: str | os.PathLike, mode: int = 0o666):
+        """``mode``: permissions of a new file, less the umask (0o600: the owner's only)."""
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         is_new = not self.path.exists()
-        self._file = open(self.path, "a", encoding="utf-8")
+        fd = os.open(self.path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, mode)
+        self._file = open(fd, "a", encoding="utf-8")
         if is_new:
             fsync_directory(self.path.parent)
 

@@ -64,7 +64,7 @@ class SessionLog:
 
     def __init__(self, path: Path, header: dict):
         self.path = path
-        self._appender = DurableAppender(path)
+        self._appender = DurableAppender(path, mode=0o600)  # health data: the service's own
         self._appender.append(to_json(header))
 
     def append(self, record: dict) -> None:

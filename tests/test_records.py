@@ -43,6 +43,7 @@ def test_records_round_trip_and_file_name(tmp_path):
             log.append(repetition(n, score))
         log.append({"type": "session_end", "reason": "completed", "repetitions": 3})
     assert log.path == tmp_path / "sessions" / "p042_2026-03-14_093005.jsonl"
+    assert log.path.stat().st_mode & 0o777 == 0o600  # readable by the service's user only
     session = read_session(log.path)
     assert session.header["format"] == FORMAT and session.header["version"] == VERSION
     assert session.patient == "p042" and session.started == STARTED
