@@ -1,5 +1,6 @@
 """Recording readers: KERAAL, KIMORE, native round-trip, malformed files, derived orientations."""
 
+import dataclasses
 import gzip
 import subprocess
 import sys
@@ -165,3 +166,23 @@ def test_text_already_read_is_not_read_again(tmp_path):
     for got in (keraal, native):
         assert got.source == str(absent)
         np.testing.assert_allclose(got.positions, rec.positions, atol=1e-6)
+
+
+def test_native_keeps_derived_orientations_and_derives_missing_ones(tmp_path):
+    rec = read_recording(KERAAL)
+    derived = dataclasses.replace(rec, orientations=derive_orientations(rec.positions),
+                                  orientations_derived=True)
+    write_recording(tmp_path / "derived.jsonl", derived)
+    assert read_recording(tmp_path / "derived.jsonl").orientations_derived
+    assert not read_recording(_native(tmp_path / "kinect.jsonl", rec)).orientations_derived
+    holed = rec.orientations.copy()
+    holed[:, Joint.ElbowLeft] = 0.0  # a source without this joint's orientation
+    back = read_recording(_native(tmp_path / "holed.jsonl",
+                                  dataclasses.replace(rec, orientations=holed)))
+    assert back.orientations_derived
+    assert np.nanmax(bone_axis_error_degrees(back.positions, back.orientations)) < 1.0
+
+
+def _native(path, recording):
+    write_recording(path, recording)
+    return path

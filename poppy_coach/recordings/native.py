@@ -2,7 +2,7 @@
 
 JSON Lines, UTF-8. The first line is a header:
     {"format": "poppy-coach-recording", "version": 1, "joints": [25 Kinect v2 names],
-     "source": "...", "meta": {...}}
+     "source": "...", "orientations_derived": false, "meta": {...}}
 then one line per frame:
     {"t": seconds, "p": [[x, y, z] x 25], "q": [[w, x, y, z] x 25], "s": [state x 25]}
 It can be appended frame by frame (``RecordingWriter``, each line fsynced), so a recording
@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from poppy_coach.analysis.orientation import fill_missing_orientations
 from poppy_coach.analysis.skeleton import JOINT_NAMES, N_JOINTS, Recording
 from poppy_coach.errors import RecordingError
 from poppy_coach.fileio import DurableAppender, atomic_write_text
@@ -28,9 +29,10 @@ VERSION = 1
 log = logging.getLogger(__name__)
 
 
-def _header(source: str, meta: dict) -> str:
+def _header(source: str, meta: dict, orientations_derived: bool) -> str:
     return json.dumps({"format": FORMAT, "version": VERSION, "joints": list(JOINT_NAMES),
-                       "source": source, "meta": meta})
+                       "source": source, "orientations_derived": orientations_derived,
+                       "meta": meta})
 
 
 def _frame_line(t: float, positions: np.ndarray, orientations: np.ndarray,
@@ -43,7 +45,7 @@ def _frame_line(t: float, positions: np.ndarray, orientations: np.ndarray,
 
 def write_recording(path: str | Path, recording: Recording) -> None:
     """Write a whole recording atomically."""
-    lines = [_header(recording.source, recording.meta)]
+    lines = [_header(recording.source, recording.meta, recording.orientations_derived)]
     lines += [_frame_line(*frame) for frame in zip(recording.timestamps, recording.positions,
                                                    recording.orientations, recording.tracking)]
     atomic_write_text(path, "\n".join(lines) + "\n")
@@ -52,12 +54,13 @@ def write_recording(path: str | Path, recording: Recording) -> None:
 class RecordingWriter:
     """Appends frames to a new recording file as they arrive, durably."""
 
-    def __init__(self, path: str | Path, source: str = "", meta: dict | None = None):
+    def __init__(self, path: str | Path, source: str = "", meta: dict | None = None, *,
+                 orientations_derived: bool = False):
         path = Path(path)
         if path.exists():
             raise FileExistsError(f"{path}: already exists, not overwritten")
         self._out = DurableAppender(path)
-        self._out.append(_header(source, meta or {}))
+        self._out.append(_header(source, meta or {}, orientations_derived))
         self.frames = 0
 
     def add(self, t: float, positions: np.ndarray, orientations: np.ndarray,
@@ -127,6 +130,9 @@ def read_native(path: str | Path, text: str | None = None) -> Recording:
             lst.append(v)
     if not t:
         raise RecordingError(path, "no frames")
-    timestamps = np.array(t)
-    return Recording(timestamps - timestamps[0], np.array(p), np.array(q), np.array(s),
-                     source=str(path), meta=dict(header.get("meta") or {}))
+    timestamps, positions = np.array(t), np.array(p)
+    # Zero quaternions where the source had none are derived, as the other readers do.
+    orientations, filled = fill_missing_orientations(positions, np.array(q))
+    return Recording(timestamps - timestamps[0], positions, orientations, np.array(s),
+                     source=str(path), meta=dict(header.get("meta") or {}),
+                     orientations_derived=filled or header.get("orientations_derived") is True)
