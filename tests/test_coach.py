@@ -323,6 +323,19 @@ def test_advice_at_the_end_of_the_repetition_when_not_recognised_live():
     assert rig.records_of("repetition")[0]["advice_given"] == RIGHT_LOW["advice"]
 
 
+def test_advice_said_while_moving_is_recorded_even_if_the_repetition_ends_without_error():
+    rig = Rig()
+    rig.to_watching()
+    rig.frame([RepetitionStarted(rig.clock.now, 0),
+               ErrorRecognised(rig.clock.now, "E1", "left_arm", 0.6, LEFT_LOW["advice"])])
+    rig.clock.now += 1.0
+    rig.frame([RepetitionEnded(rig.clock.now, 0, rig.clock.now - 1, rig.clock.now, 90.0,
+                               {"left_arm": 90.0, "right_arm": 90.0, "spine": 90.0}, [], None)])
+    (rep,) = rig.records_of("repetition")
+    assert rep["feedback"] == "praise" and rep["advice_given"] == LEFT_LOW["advice"]
+    assert rig.voice.said.count(f"text:{LEFT_LOW['advice']}") == 1
+
+
 def test_encouragement_after_praise_waits_for_silence_and_not_for_the_next_repetition():
     rig = Rig()
     rig.to_watching()

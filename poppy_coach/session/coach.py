@@ -236,7 +236,7 @@ class _ExerciseProgress:
     scores: list[float] = field(default_factory=list)
     error_key: tuple[str, str] | None = None
     error_streak: int = 0
-    advised_this_repetition: bool = False
+    advice_given: str | None = None  # the advice said during this repetition
     encourage_left: int | None = None  # encouragement to say once the voice is silent
     repetition_started_wall: float | None = None
 
@@ -473,15 +473,15 @@ class Coach:
     def _on_assessment(self, event: LiveEvent) -> None:
         p = self._progress
         if isinstance(event, RepetitionStarted):
-            p.advised_this_repetition = False
+            p.advice_given = None
             p.encourage_left = None
             p.repetition_started_wall = time.time()
             self._last_progress = self.clock()
         elif isinstance(event, ErrorRecognised):
-            if not p.advised_this_repetition:
+            if p.advice_given is None:
                 # Advice while moving, once per repetition, as soon as the error is seen.
                 self.voice.say(event.advice)
-                p.advised_this_repetition = True
+                p.advice_given = event.advice
                 self._emit("advice", exercise=p.plan.exercise, label=event.label,
                            body_part=event.body_part, advice=event.advice)
         elif isinstance(event, RepetitionEnded):
@@ -498,7 +498,9 @@ class Coach:
             p.error_key, p.error_streak = key, (1 if key else 0)
         score = float(event.global_score)
         feedback = choose_feedback(score, p.error_streak, key is not None, self.settings)
-        advice = error.get("advice") if error else None
+        if feedback is Feedback.ADVICE and p.advice_given is None:
+            p.advice_given = error.get("advice")  # not recognised while moving: said now
+            self.voice.say(p.advice_given)
         p.scores.append(score)
         done = len(p.scores)
         left = p.plan.repetitions - done
@@ -510,19 +512,16 @@ class Coach:
             "segments": list(event.segments), "error": error,
             "occluded": dict(event.occluded),
             "feedback": feedback.value,
-            "advice_given": advice if (feedback is Feedback.ADVICE
-                                       or p.advised_this_repetition) else None,
+            "advice_given": p.advice_given,
         }
         self._record("repetition", **record)
         self._emit("repetition", exercise=p.plan.exercise, n=done, score=f"{score:.0f}",
                    feedback=feedback.value, error=f"{key[0]}/{key[1]}" if key else "none")
         if self.publisher is not None:
             self._publish("repetition", record)
-        if feedback is Feedback.ADVICE and not p.advised_this_repetition:
-            self.voice.say(advice)
-        elif feedback is Feedback.PRAISE:
+        if feedback is Feedback.PRAISE:
             self.voice.say_phrase("praise")
-        p.advised_this_repetition = False
+        p.advice_given = None
         if left <= 0:
             self.voice.say_phrase("exercise_summary", count=done, score=round(_mean(p.scores)),
                                   best=round(max(p.scores)))
