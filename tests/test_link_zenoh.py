@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis.skeleton import N_JOINTS, Tracking
+from poppy_coach.errors import InputError
 from poppy_coach.link.host import Host
 from poppy_coach.link.receiver import Receiver, ReceiverSettings
 from poppy_coach.link.recorder import record
@@ -280,6 +281,29 @@ def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path)
     np.testing.assert_allclose(saved.positions, recording.positions, atol=1e-6)
     np.testing.assert_allclose(saved.orientations, recording.orientations, atol=1e-6)
     np.testing.assert_array_equal(saved.tracking, recording.tracking)
+
+
+def test_record_that_cannot_write_stops_with_an_error_naming_the_file(recording, port,
+                                                                      tmp_path):
+    (tmp_path / "file").write_text("")
+    out = tmp_path / "file" / "demo.jsonl"  # its directory is a file: the first write fails
+    result = {}
+
+    def run() -> None:
+        try:
+            record(loopback_link(port, listen=True), out)
+        except InputError as e:
+            result["error"] = e
+
+    recorder = threading.Thread(target=run)
+    recorder.start()
+    host, thread, session = _run_host(port, RecordingSource([recording]), speed=10.0)
+    recorder.join(WAIT)
+    host.stop()
+    thread.join(WAIT)
+    session.close()
+    assert not recorder.is_alive()
+    assert str(out) in str(result["error"]) and "stopped after 0 frames" in str(result["error"])
 
 
 def test_a_steady_delay_is_accepted_after_a_while(port):

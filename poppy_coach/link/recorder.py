@@ -13,6 +13,7 @@ import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Callable
 
 from poppy_coach.config import LinkConfig
 from poppy_coach.errors import InputError
@@ -33,6 +34,7 @@ class RecordResult:
 # A recording wants every frame, not the freshest one: a ring of about 8 s at 30 fps rides
 # out a busy moment of the recording machine.
 RECORD_SETTINGS = ReceiverSettings(ring_size=256)
+DRAIN = 0.2  # s for the frames already in the ring when the host left
 
 
 def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
@@ -47,8 +49,6 @@ def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
     if out.exists():
         raise InputError(out, "already exists, not overwritten")
     stop = stop or threading.Event()
-    # fsync takes milliseconds (tens on an SD card): a writer thread does it, so that the
-    # receiver's ring never overflows while recording.
     state = {"first": None, "accepting": True, "frames": 0}
 
     def on_frame(frame: SkeletonFrame) -> None:
@@ -68,7 +68,9 @@ def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
             stop.set()
 
     receiver = Receiver(link, on_frame, on_host_lost=on_host_lost, settings=settings)
-    writer = _Writer(out, receiver.key)
+    # fsync takes milliseconds (tens on an SD card): a writer thread does it, so that the
+    # receiver's ring never overflows while recording.
+    writer = _Writer(out, receiver.key, on_failure=stop.set)
     writer.start()
     try:
         with receiver:
@@ -79,23 +81,35 @@ def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
     finally:  # Ctrl-C included: what was recorded stays a valid file
         writer.pending.put(None)
         writer.join()
+    if writer.error is not None:
+        raise InputError(out, f"recording stopped after {writer.frames} frames: "
+                              f"{writer.error}") from writer.error
     log.info("record: %d frames written to %s", writer.frames, out)
     return RecordResult(out, writer.frames, receiver.stats)
 
 
-DRAIN = 0.2  # s for the frames already in the ring when the host left
-
 
 class _Writer(threading.Thread):
-    """Appends queued frames to the recording; None ends it."""
+    """Appends queued frames to the recording; None ends it. A write that fails (disk
+    full, file removed) ends the recording: ``error`` holds why, ``on_failure()`` is called."""
 
-    def __init__(self, out: Path, source: str):
+    def __init__(self, out: Path, source: str, on_failure: Callable[[], object]):
         super().__init__(name="link-record")
         self.out, self.source = out, source
         self.pending: queue.Queue[SkeletonFrame | None] = queue.Queue()
         self.frames = 0
+        self.error: OSError | None = None
+        self._on_failure = on_failure
 
     def run(self) -> None:
+        try:
+            self._write()
+        except OSError as e:
+            self.error = e
+            log.error("record: writing %s failed: %s", self.out, e)
+            self._on_failure()
+
+    def _write(self) -> None:
         writer = None
         t0 = last = None
         try:
