@@ -137,10 +137,15 @@ class Receiver:
         """Open the zenoh session and start receiving."""
         self._session = open_session(self.link)
         self._last_activity = time.monotonic()
-        self._session.liveliness().declare_subscriber(self._token_pattern, self._on_token,
-                                                      history=True)
-        subscriber = self._session.declare_subscriber(
-            self.key, zenoh.handlers.RingChannel(self.settings.ring_size))
+        try:
+            self._session.liveliness().declare_subscriber(self._token_pattern, self._on_token,
+                                                          history=True)
+            subscriber = self._session.declare_subscriber(
+                self.key, zenoh.handlers.RingChannel(self.settings.ring_size))
+        except BaseException:  # no __exit__ follows a failed __enter__: close it here
+            self._session.close()
+            self._session = None
+            raise
         self._threads = [threading.Thread(target=self._consume, args=(subscriber,),
                                           name="link-receiver", daemon=True),
                          threading.Thread(target=self._watch, name="link-watchdog",
