@@ -12,9 +12,12 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable, Iterable, Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from poppy_coach.robot.motion import PlayHandle, run_approach
+
+if TYPE_CHECKING:
+    from poppy_coach.robot.safety import SafetyMonitor
 
 log = logging.getLogger(__name__)
 
@@ -62,7 +65,7 @@ class Robot:
                                   if m in self._motors})
         self.approach_speed = float(approach_speed)
         self.rate = float(rate)
-        self.safety = None  # the SafetyMonitor, set by open_robot
+        self.safety: SafetyMonitor | None = None  # set by the monitor (open_robot starts one)
         self._lock = threading.RLock()
         self._motion: PlayHandle | None = None
         self._refusal: str | None = None
@@ -130,6 +133,7 @@ class Robot:
                 raise RobotError(f"setting the compliance of motor {name}: {e}") from e
 
     def compliant(self) -> dict[str, bool]:
+        """Whether each motor is compliant (free) or stiff."""
         return {name: bool(m.compliant) for name, m in self._motors.items()}
 
     # -- motions ----------------------------------------------------------------------------
