@@ -15,8 +15,6 @@ command, never asserted by tests.
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 import threading
 import time
 from dataclasses import dataclass
@@ -121,6 +119,7 @@ class EndToEndReport:
 def end_to_end(model: ExerciseModel, recording_path: Path, rate: float = 30.0,
                seconds: float = 20.0) -> EndToEndReport:
     """The host replays ``recording_path`` in a loop at ``rate`` frames per second."""
+    from poppy_coach.link.benchmark import replay_host
     from poppy_coach.link.receiver import Receiver
     from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link
     from poppy_coach.recordings import read_recording
@@ -150,15 +149,9 @@ def end_to_end(model: ExerciseModel, recording_path: Path, rate: float = 30.0,
     port = free_tcp_port()
     link = loopback_link(port, listen=True, site="livebench")
     with Receiver(link, on_frame) as receiver:
-        host = subprocess.Popen(
-            [sys.executable, "-m", "poppy_coach.cli", "host", str(recording_path), "--loop",
-             "--speed", str(rate / native_rate), "--wait", "10", "--site", "livebench",
-             "--connect", f"tcp/127.0.0.1:{port}"], stdout=subprocess.DEVNULL)
-        try:
+        with replay_host(recording_path, rate=rate, frame_rate=native_rate, port=port,
+                         site=link.site):
             finished = done.wait(seconds * 2 + 15)
-        finally:
-            host.terminate()
-            host.wait(10)
         stats = receiver.stats
     if not finished:
         raise RuntimeError(f"only {len(latencies)} of {n_frames} frames arrived")

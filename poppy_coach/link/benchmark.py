@@ -7,8 +7,10 @@ import subprocess
 import sys
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 import numpy as np
 
@@ -17,8 +19,8 @@ from poppy_coach.link.receiver import Receiver, ReceiverStats
 from poppy_coach.link.sources.recording import read_any
 from poppy_coach.link.wire import Body, SkeletonFrame, decode, encode
 from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link
-from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.measure import peak_rss_mb, rss_mb
+from poppy_coach.paths import SHARED_DATA_DIR
 
 DEFAULT_RECORDING = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-C-0.txt"
 
@@ -62,6 +64,28 @@ def _codec_cost(body: Body, repeats: int = 2000) -> tuple[int, float, float]:
     return len(data), float(np.median(enc) * 1e6), float(np.median(dec) * 1e6)
 
 
+@contextmanager
+def replay_host(path: str | Path, *, rate: float, frame_rate: float, port: int,
+                site: str) -> Iterator[subprocess.Popen]:
+    """A ``poppy-coach host`` process replaying ``path`` (recorded at ``frame_rate``) in a
+    loop at ``rate`` frames per second to tcp/127.0.0.1:``port``, once a receiver listens;
+    terminated on leaving the block."""
+    host = subprocess.Popen(
+        [sys.executable, "-m", "poppy_coach.cli", "host", str(path), "--loop",
+         "--speed", str(rate / frame_rate), "--wait", "10", "--site", site,
+         "--connect", f"tcp/127.0.0.1:{port}"],
+        stdout=subprocess.DEVNULL)
+    try:
+        yield host
+    finally:
+        host.terminate()
+        try:
+            host.wait(10)
+        except subprocess.TimeoutExpired:
+            host.kill()
+            host.wait()
+
+
 def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
                   seconds: float = 20.0) -> BenchmarkReport:
     path = Path(recording) if recording else DEFAULT_RECORDING
@@ -81,16 +105,9 @@ def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
             done.set()
 
     with Receiver(link, on_frame) as receiver:
-        host = subprocess.Popen(
-            [sys.executable, "-m", "poppy_coach.cli", "host", str(path), "--loop",
-             "--speed", str(rate / rec.frame_rate), "--wait", "10", "--site", "benchmark",
-             "--connect", f"tcp/127.0.0.1:{port}"],
-            stdout=subprocess.DEVNULL)
-        try:
+        with replay_host(path, rate=rate, frame_rate=rec.frame_rate, port=port,
+                         site=link.site):
             finished = done.wait(seconds * 2 + 15)
-        finally:
-            host.terminate()
-            host.wait(10)
         stats = receiver.stats
     if not finished:
         raise RuntimeError(f"only {len(latencies)} of {n_frames} frames arrived")
