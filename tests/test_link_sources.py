@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from types import SimpleNamespace
 
@@ -72,6 +73,10 @@ def test_open_source_errors_name_the_source(tmp_path):
         open_source(["kinect2", "webcam"])
     with pytest.raises(InputError, match="model"):
         open_source(["webcam:0"])
+    for sensor, package in (("kinect2", "pykinect2"), ("azure", "pykinect_azure")):
+        if importlib.util.find_spec(package) is None:  # not installed here: say how
+            with pytest.raises(InputError, match=rf"^{sensor}: .*poppy-coach\[{sensor}\]"):
+                open_source([sensor])
 
 
 def _pykinect2_body(positions, orientations, tracking, tracking_id):

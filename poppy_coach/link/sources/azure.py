@@ -13,8 +13,7 @@ from typing import Iterator
 import numpy as np
 
 from poppy_coach.analysis.skeleton import N_JOINTS, Joint, Tracking
-from poppy_coach.errors import InputError
-from poppy_coach.link.sources.base import Capture, body_from_positions
+from poppy_coach.link.sources.base import Capture, body_from_positions, import_extra
 from poppy_coach.link.wire import Body
 
 AZURE_JOINTS = 32
@@ -56,11 +55,7 @@ class AzureKinectSource:
     name = "azure"
 
     def __init__(self) -> None:
-        try:
-            import pykinect_azure as pykinect
-        except ImportError as e:
-            raise InputError("azure", f"pykinect-azure is not installed ({e}); "
-                                      "pip install 'poppy-coach[azure]'") from None
+        (pykinect,) = import_extra("azure", "azure", "pykinect_azure")
         pykinect.initialize_libraries(track_body=True)
         config = pykinect.default_configuration
         config.color_resolution = pykinect.K4A_COLOR_RESOLUTION_OFF

@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import importlib
 from dataclasses import dataclass
+from types import ModuleType
 from typing import Iterator, Protocol
 
 import numpy as np
 
 from poppy_coach.analysis.orientation import fill_missing_orientations
+from poppy_coach.errors import InputError
 from poppy_coach.link.wire import Body
 
 
@@ -40,3 +43,14 @@ def body_from_positions(body_id: int, positions: np.ndarray, tracking: np.ndarra
         orientations = np.zeros(positions.shape[:-1] + (4,))
     filled, _ = fill_missing_orientations(positions[None], np.asarray(orientations)[None])
     return Body(body_id, positions, filled[0], np.asarray(tracking, dtype=np.uint8))
+
+
+def import_extra(source: str, extra: str, *modules: str, note: str = ""
+                 ) -> tuple[ModuleType, ...]:
+    """The modules a sensor needs, imported when it is opened, or an InputError naming the
+    source and the optional extra that installs them (``note``: e.g. its platform)."""
+    try:
+        return tuple(importlib.import_module(name) for name in modules)
+    except ImportError as e:
+        raise InputError(source, f"{e.name or 'a package'} is not installed ({e}); "
+                                 f"pip install 'poppy-coach[{extra}]'{note}") from None

@@ -13,8 +13,7 @@ from typing import Any, Iterator
 import numpy as np
 
 from poppy_coach.analysis.skeleton import N_JOINTS
-from poppy_coach.errors import InputError
-from poppy_coach.link.sources.base import Capture
+from poppy_coach.link.sources.base import Capture, import_extra
 from poppy_coach.link.wire import Body
 
 TICKS_PER_SECOND = 10_000_000  # the SDK's relative_time is in 100 ns ticks
@@ -41,11 +40,9 @@ class Kinect2Source:
     name = "kinect2"
 
     def __init__(self) -> None:
-        try:
-            from pykinect2 import PyKinectRuntime, PyKinectV2
-        except ImportError as e:
-            raise InputError("kinect2", f"pykinect2 is not installed ({e}); "
-                                        "pip install 'poppy-coach[kinect2]' (Windows)") from None
+        PyKinectRuntime, PyKinectV2 = import_extra(
+            "kinect2", "kinect2", "pykinect2.PyKinectRuntime", "pykinect2.PyKinectV2",
+            note=" (Windows)")
         self._runtime = PyKinectRuntime.PyKinectRuntime(PyKinectV2.FrameSourceTypes_Body)
 
     def captures(self) -> Iterator[Capture]:

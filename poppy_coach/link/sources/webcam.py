@@ -14,7 +14,7 @@ from typing import Iterator
 import numpy as np
 
 from poppy_coach.errors import InputError
-from poppy_coach.link.sources.base import Capture, body_from_positions
+from poppy_coach.link.sources.base import Capture, body_from_positions, import_extra
 from poppy_coach.link.sources.blazepose import kinect_positions, tracking_states, world_to_camera
 from poppy_coach.link.wire import Body
 
@@ -33,19 +33,15 @@ class WebcamSource:
     live = True
 
     def __init__(self, model: str | Path, index: int = 0, max_people: int = 1):
-        try:
-            import cv2
-            import mediapipe as mp
-            from mediapipe.tasks.python import BaseOptions, vision
-        except ImportError as e:
-            raise InputError("webcam", f"mediapipe or OpenCV is not installed ({e}); "
-                                       "pip install 'poppy-coach[mediapipe]'") from None
+        cv2, mp, tasks, vision = import_extra("webcam", "mediapipe", "cv2", "mediapipe",
+                                              "mediapipe.tasks.python",
+                                              "mediapipe.tasks.python.vision")
         if not Path(model).is_file():
             raise InputError(model, "MediaPipe pose landmarker model file not found")
         self.name = f"webcam:{index}"
         self._cv2, self._mp = cv2, mp
         options = vision.PoseLandmarkerOptions(
-            base_options=BaseOptions(model_asset_path=str(model)),
+            base_options=tasks.BaseOptions(model_asset_path=str(model)),
             running_mode=vision.RunningMode.VIDEO, num_poses=max_people)
         self._landmarker = vision.PoseLandmarker.create_from_options(options)
         self._camera = cv2.VideoCapture(index)
