@@ -183,11 +183,15 @@ class Robot:
                 self._motion = None
 
     def goto(self, positions: Mapping[str, float], speed: float | None = None,
-             name: str = "goto") -> PlayHandle:
-        """Go to a posture at ``speed`` degrees/s at most (default approach_speed)."""
+             name: str = "goto", *, force: bool = False) -> PlayHandle:
+        """Go to a posture at ``speed`` degrees/s at most (default approach_speed).
+
+        ``force``: even during a safety stop (its own way to the safe posture).
+        """
         target = dict(positions)
         v = self.approach_speed if speed is None else float(speed)
-        return self.run_motion(name, lambda h: run_approach(h, target, v, label=name))
+        return self.run_motion(name, lambda h: run_approach(h, target, v, label=name),
+                               force=force)
 
     def rest(self, speed: float | None = None) -> PlayHandle:
         """Go to the rest posture, gently; returns the motion's handle."""
@@ -257,11 +261,7 @@ class Robot:
         with self._lock:
             self._refusal = reason
         try:
-            self.stop_motion()
-            handle = self.run_motion("safe-posture",
-                                     lambda h: run_approach(h, self.rest_posture,
-                                                            self.approach_speed, "safe-posture"),
-                                     force=True)
+            handle = self.goto(self.rest_posture, name="safe-posture", force=True)
             if not handle.wait(timeout):
                 handle.stop()
         except Exception as e:
@@ -270,6 +270,7 @@ class Robot:
         self._notify(reason)
 
     def clear_safety_stop(self) -> None:
+        """Accept motions again (the monitor calls it once every motor has cooled down)."""
         with self._lock:
             if self._refusal:
                 log.info("safety stop cleared (was: %s)", self._refusal)
