@@ -33,3 +33,14 @@ def test_bad_site_name_is_a_config_error(tmp_path, config, capsys):
                 ) == 2
     assert "link.site" in capsys.readouterr().err
     assert not (tmp_path / "new.jsonl").exists()
+
+
+@pytest.mark.parametrize("argv", [["host", "x.txt", "--speed", "0"],
+                                  ["host", "x.txt", "--wait", "-1"],
+                                  ["record", "out.jsonl", "--duration", "nan"],
+                                  ["link-benchmark", "--rate", "0"]])
+def test_non_positive_numbers_are_refused_by_the_parser(argv, capsys):
+    with pytest.raises(SystemExit) as done:
+        main(argv)
+    assert done.value.code == 2
+    assert "must be a positive number" in capsys.readouterr().err

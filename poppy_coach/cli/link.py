@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from poppy_coach.cli.options import add_config_option, positive_float
+
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add this area's commands to the parser."""
@@ -14,9 +16,7 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _add_link_options(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="PATH",
-                        help="configuration file whose [link] section applies (default: "
-                             "$POPPY_COACH_CONFIG, else /etc/poppy-coach/config.toml)")
+    add_config_option(parser, " whose [link] section applies")
     parser.add_argument("--site", help="site name of the zenoh keys (default: link.site)")
     parser.add_argument("--robot", help="robot name of the zenoh keys (default: link.robot)")
     parser.add_argument("--connect", action="append", metavar="ENDPOINT",
@@ -46,12 +46,12 @@ def _add_host(commands: argparse._SubParsersAction) -> None:
                     "recording files played in a row (KERAAL .txt, KIMORE "
                     "JointPosition*.csv[.gz], native recordings, KERAAL BlazePose files).")
     parser.add_argument("sources", nargs="+", metavar="SOURCE")
-    parser.add_argument("--speed", type=float, default=1.0,
+    parser.add_argument("--speed", type=positive_float, default=1.0,
                         help="replay speed of recordings (default 1 = real time)")
     parser.add_argument("--fast", action="store_true",
                         help="replay recordings as fast as possible")
     parser.add_argument("--loop", action="store_true", help="replay the recordings forever")
-    parser.add_argument("--wait", type=float, metavar="SECONDS",
+    parser.add_argument("--wait", type=positive_float, metavar="SECONDS",
                         help="wait up to SECONDS for a receiver before the first frame")
     parser.add_argument("--model", metavar="PATH",
                         help="MediaPipe pose landmarker model (.task) for the webcam")
@@ -66,8 +66,6 @@ def _run_host(args: argparse.Namespace) -> int:
     from poppy_coach.link.sources import open_source
     from poppy_coach.link.zenoh_session import open_session
 
-    if args.speed <= 0:
-        raise SystemExit("poppy-coach host: --speed must be positive")
     link = _link_config(args)
     source = open_source(args.sources, loop=args.loop, model=args.model)
     session = open_session(link, lease=link.host_lease)
@@ -75,8 +73,7 @@ def _run_host(args: argparse.Namespace) -> int:
         host = Host(session, source, site=link.site, robot=link.robot,
                     speed=None if args.fast else args.speed, wait_for_receiver=args.wait)
         signal.signal(signal.SIGTERM, lambda *_: host.stop())
-        print(f"host: publishing {source.name} on {host.key}", flush=True)
-        stats = host.run()
+        stats = host.run()  # it logs what it publishes, and where
     finally:
         session.close()
     print(f"host: {stats.published} frames published, {stats.rejected} rejected, "
@@ -91,7 +88,7 @@ def _add_record(commands: argparse._SubParsersAction) -> None:
                     "(JSON lines, each frame fsynced), until the host leaves, --duration "
                     "has passed since the first frame, or Ctrl-C.")
     parser.add_argument("out", metavar="OUT", help="the recording file to create")
-    parser.add_argument("--duration", type=float, metavar="SECONDS",
+    parser.add_argument("--duration", type=positive_float, metavar="SECONDS",
                         help="stop after SECONDS from the first frame")
     parser.add_argument("--keep-going", action="store_true",
                         help="keep recording when the host leaves (until Ctrl-C/--duration)")
@@ -120,8 +117,9 @@ def _add_benchmark(commands: argparse._SubParsersAction) -> None:
     parser.add_argument("--recording", metavar="FILE",
                         help="recording to replay (default: a KERAAL recording of the "
                              "shared data)")
-    parser.add_argument("--rate", type=float, default=30.0, help="frames per second (30)")
-    parser.add_argument("--seconds", type=float, default=20.0, help="how long (20 s)")
+    parser.add_argument("--rate", type=positive_float, default=30.0,
+                        help="frames per second (30)")
+    parser.add_argument("--seconds", type=positive_float, default=20.0, help="how long (20 s)")
     parser.set_defaults(run=_run_benchmark)
 
 

@@ -9,6 +9,8 @@ from __future__ import annotations
 import argparse
 import sys
 
+from poppy_coach.cli.options import add_config_option, positive_float, positive_int
+
 
 def register(commands: argparse._SubParsersAction) -> None:
     """Add this area's commands to the parser."""
@@ -19,18 +21,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     _add_demo(commands)
 
 
-def _add_config_option(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--config", metavar="PATH",
-                        help="configuration file (default: $POPPY_COACH_CONFIG, else "
-                             "/etc/poppy-coach/config.toml)")
-
-
 def _add_config(commands: argparse._SubParsersAction) -> None:
     parser = commands.add_parser(
         "config", help="check and print the effective configuration as TOML",
         description="Print the effective configuration (file values and defaults) as "
                     "commented TOML; exit 2 with one line per bad key if it is invalid.")
-    _add_config_option(parser)
+    add_config_option(parser)
     parser.set_defaults(run=_run_config)
 
 
@@ -58,7 +54,7 @@ def _add_report(commands: argparse._SubParsersAction) -> None:
                                                      "<data_dir>/report)")
     parser.add_argument("--patient", help="only this patient's sessions")
     parser.add_argument("--no-charts", action="store_true", help="HTML tables only")
-    _add_config_option(parser)
+    add_config_option(parser)
     parser.set_defaults(run=_run_report)
 
 
@@ -86,7 +82,7 @@ def _add_serve(commands: argparse._SubParsersAction) -> None:
         "serve", help="run the coach as a service (systemd, docs/session.md)",
         description="Run the coaching service: robot, Kinect link, models, button; "
                     "stops cleanly on SIGTERM. Speaks the systemd notify protocol.")
-    _add_config_option(parser)
+    add_config_option(parser)
     parser.set_defaults(run=_run_serve)
 
 
@@ -111,7 +107,7 @@ def _add_demo(commands: argparse._SubParsersAction) -> None:
                     "it; the speech goes to WAV files and the report is written.")
     parser.add_argument("--out", metavar="DIR",
                         help="output directory (default: a new temporary directory)")
-    parser.add_argument("--speed", type=float, default=4.0,
+    parser.add_argument("--speed", type=positive_float, default=4.0,
                         help="play the robot and the patient this many times faster "
                              "(default: 4)")
     parser.add_argument("--language", choices=("en", "fr"), default="en")
@@ -158,8 +154,8 @@ def _add_parts_benchmark(commands: argparse._SubParsersAction) -> None:
                     "and fsynced record appends in DIR's file system.")
     parser.add_argument("--dir", default=".", help="where to write the scratch records "
                                                    "(default: here)")
-    parser.add_argument("--sentences", type=int, default=100)
-    parser.add_argument("--appends", type=int, default=300)
+    parser.add_argument("--sentences", type=positive_int, default=100)
+    parser.add_argument("--appends", type=positive_int, default=300)
     parser.set_defaults(run=_run_parts_benchmark)
 
 
