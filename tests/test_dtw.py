@@ -12,18 +12,18 @@ from poppy_coach.recordings import read_recording
 DATA = Path(__file__).parent / "data" / "keraal"
 
 
-def _textbook(cost, band):
+def _textbook(cost, band, open_end=False):
     n, m = cost.shape
-    lo, hi = dtw.band_limits(n, m, band)
+    lo, hi = dtw.band_limits(n, m, band, open_end)
     d = np.full((n, m), np.inf)
     for i in range(n):
         for j in range(lo[i], hi[i]):
             if i == 0 and j == 0:
                 d[i, j] = cost[0, 0]
                 continue
-            best = min(d[i - 1, j] if i else np.inf, d[i - 1, j - 1] if i and j else np.inf,
-                       d[i, j - 1] if j else np.inf)
-            d[i, j] = cost[i, j] + best
+            d[i, j] = min(d[i - 1, j] + cost[i, j] if i else np.inf,
+                          d[i - 1, j - 1] + cost[i, j] if i and j else np.inf,
+                          d[i, j - 1] + cost[i, j] if j else np.inf)
     return d
 
 
@@ -40,6 +40,20 @@ def test_vectorised_recurrence_equals_textbook(n, m, band):
     assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (n - 1, m - 1)
     assert (np.diff(path, axis=0) >= 0).all() and (np.diff(path, axis=0).sum(1) >= 1).all()
     assert cost[path[:, 0], path[:, 1]].sum() == pytest.approx(d[-1, -1])
+
+
+@pytest.mark.parametrize("n,m,band", [(5, 7, 0.3), (30, 20, 0.2), (10, 60, 0.1), (7, 1, 0.2)])
+def test_open_end_recurrence_equals_textbook(n, m, band):
+    cost = np.random.default_rng(n + m).random((n, m))
+    d = dtw.accumulate(cost, band, open_end=True)
+    assert np.allclose(d, _textbook(cost, band, open_end=True))
+    alignment = dtw.align_costs(cost, band, open_end=True)
+    end = dtw.open_end_column(d)
+    path = alignment.path
+    assert tuple(path[0]) == (0, 0) and tuple(path[-1]) == (n - 1, end)
+    assert cost[path[:, 0], path[:, 1]].sum() == pytest.approx(alignment.cost)
+    assert alignment.cost == pytest.approx(d[-1, end])
+    assert alignment.cost == pytest.approx(cost[alignment.path[:, 0], alignment.path[:, 1]].sum())
 
 
 @pytest.fixture(scope="module")
@@ -75,3 +89,14 @@ def test_correct_demos_are_closer_than_an_erroneous_one(poses):
     same = dtw.align(poses["C-1"], poses["C-0"], m)
     other = dtw.align(poses["E1B1-0"], poses["C-0"], m)
     assert same.cost / len(same.path) < other.cost / len(other.path)
+
+
+def test_open_end_stops_where_a_cut_execution_stops(poses):
+    """A demo aligned to another: open-end goes (nearly) to the end when whole, stops about
+    where the movement was cut (the closed-end alignment stretches the cut over all of it)."""
+    m = pose_manifold()
+    whole, ref = poses["C-1"], poses["C-0"]
+    reached = [dtw.align(whole[:int(len(whole) * share)], ref, m, open_end=True).path[-1, 1]
+               / (len(ref) - 1) for share in (1.0, 0.5, 0.25)]
+    assert reached[0] > 0.8 and 0.3 < reached[1] < 0.7 and reached[2] < reached[1]
+    assert dtw.align(whole[:len(whole) // 2], ref, m).path[-1, 1] == len(ref) - 1

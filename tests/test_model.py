@@ -9,8 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from poppy_coach.analysis.assessment import segment_scores
 from poppy_coach.analysis.evaluation import evaluate_exercise
-from poppy_coach.analysis.model import LEVELS, MODEL_VERSION, ExerciseModel
+from poppy_coach.analysis.model import LEVELS, MODEL_VERSION, ExerciseModel, level_percents
 from poppy_coach.errors import ModelError
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
@@ -37,11 +38,13 @@ def test_public_attributes(small):
     assert np.all(np.linalg.eigvalsh(model.ideal_covariances) > 0)
     assert model.gmm.n_components_ == 4
     assert model.calibration.loo_scores.shape == (3, len(LEVELS))
-    assert len(model.calibration.loo_frames) == sum(len(s.times) for s in report.loo)
+    # The calibration's unit is the alignment's pair (frame, ideal step).
+    assert len(model.calibration.loo_pairs) == sum(len(s.alignment.path) for s in report.loo)
+    assert all(s.coverage > 0.9 for s in report.loo)
     assert model.classifier.classes_ == ["E1:left_arm", "E1:right_arm", "correct"]
     assert set(model.segments) == {"transitions", "transitions_and_holds"}
     # The worst held-out demo's score: the level above which no error is reported.
-    worst = min(model.calibration.percent("global", s.frame_scores[:, 0]) for s in report.loo)
+    worst = min(level_percents(model.calibration, s)["global"] for s in report.loo)
     assert model.calibration.pass_score == pytest.approx(worst) and 0 < worst <= 100
 
 
@@ -54,15 +57,15 @@ def test_held_out_demos_score_lower_than_in_sample(small):
 def test_calibration_maps_the_experts_median_to_100_percent(small):
     (model, _), _, _ = small
     cal = model.calibration
-    frames = cal.loo_frames[:, 0]
-    assert cal.frame_percent("global", np.median(frames) + 1e-9) == pytest.approx(100.0, abs=0.5)
+    frames = cal.loo_pairs[:, 0]
+    assert cal.pair_percent("global", np.median(frames) + 1e-9) == pytest.approx(100.0, abs=0.5)
     q05, median = np.quantile(frames, [0.05, 0.5])
-    assert cal.frame_percent("global", q05) == pytest.approx(10.0, abs=0.5)
-    assert cal.frame_percent("global", q05 - (median - q05)) == pytest.approx(5.0, abs=0.1)
-    far = cal.frame_percent("global", np.array([q05 - 100, q05 - 1000, q05 - 10000]))
+    assert cal.pair_percent("global", q05) == pytest.approx(10.0, abs=0.5)
+    assert cal.pair_percent("global", q05 - (median - q05)) == pytest.approx(5.0, abs=0.1)
+    far = cal.pair_percent("global", np.array([q05 - 100, q05 - 1000, q05 - 10000]))
     assert (far > 0).all() and (np.diff(far) < 0).all()  # poor frames still ordered
     x = np.linspace(frames.min() - 500, frames.max() + 10, 2000)
-    assert (np.diff(cal.frame_percent("global", x)) >= 0).all()
+    assert (np.diff(cal.pair_percent("global", x)) >= 0).all()
 
 
 def test_save_load_round_trip(small, tmp_path):
@@ -178,6 +181,62 @@ def test_body_part_at_fault_has_the_lowest_arm_score_in_most_cases(evaluated):
     assert hits > cases / 2, (evaluated.exercise, hits, cases)
 
 
+def test_steps_not_reached_score_zero(small):
+    (model, _), _, _ = small
+    cal = model.calibration
+    pairs = cal.loo_pairs[:40, 0]
+    full = cal.percent("global", pairs)
+    assert cal.percent("global", pairs, missing=40) == pytest.approx(full / 2)
+    # An unknown pair (NaN: its frame occluded) is left out, not failed.
+    assert cal.percent("global", np.append(pairs, np.nan)) == pytest.approx(full)
+
+
+@pytest.fixture(scope="module", params=["CTK", "ELK", "RTK"])
+def held_out(request):
+    """Per exercise: each correct demo with the model fitted without it (``loo_cores``) and
+    that fold's calibration, as in the evaluation; plus the erroneous recordings."""
+    from poppy_coach.analysis.model import calibration_from
+
+    root, rows = _keraal()
+    rows = [r for r in rows if r["exercise"] == request.param]
+    correct = [read_recording(root / r["file"]) for r in rows if r["label"] == "correct"]
+    errors = [read_recording(root / r["file"]) for r in rows if r["label"] == "error"]
+    model, report = ExerciseModel.fit_report(request.param, correct)
+    folds = [calibration_from([s for i, s in enumerate(report.loo) if i != k])
+             for k in range(len(correct))]
+    return model, report, folds, correct, errors
+
+
+def test_an_incomplete_execution_scores_below_the_full_one_and_the_pass_level(held_out):
+    """A correct demo cut to its first half (quarter), scored by a model that never saw
+    it: far below the full demo and below the level where an execution passes as an
+    expert's (no advice), while the full demos still score above every erroneous one."""
+    model, report, folds, correct, errors = held_out
+    for k, recording in enumerate(correct):
+        core, fold = report.loo_cores[k], folds[k]
+        start = model.start_frame(recording)
+        full = level_percents(fold, report.loo[k])
+        worst_error = max(level_percents(fold, model.score_with(core, e)[1])["global"]
+                          for e in errors)
+        assert full["global"] > worst_error, (model.exercise, k, full, worst_error)
+        previous = full["global"]
+        for share in (0.5, 0.25):
+            end = start + int(round(share * (recording.n_frames - start)))
+            _, scored = model.score_with(core, recording.slice(0, end))
+            cut = level_percents(fold, scored)
+            assert scored.coverage < share + 0.25, (model.exercise, k, share, scored.coverage)
+            assert cut["global"] < min(fold.pass_score, 0.75 * full["global"]), \
+                (model.exercise, k, share, cut, full, fold.pass_score)
+            assert cut["global"] < previous  # the less is done, the lower the score
+            previous = cut["global"]
+            # Each level reflects what was not done; so do the segments past the cut.
+            assert all(cut[lv] < full[lv] for lv in LEVELS), (model.exercise, k, share, cut)
+            past = [s for s, seg in zip(segment_scores(model, scored), model.segments[
+                "transitions"] + model.segments["transitions_and_holds"])
+                if seg.start >= scored.reached]
+            assert past and all(s.score == 0 and s.start == s.end for s in past)
+
+
 def test_classifier_confidence_and_unknown():
     from poppy_coach.analysis.classifier import UNKNOWN, ErrorClassifier
 
@@ -203,7 +262,7 @@ def test_shipped_models_load_and_assess_without_training(exercise, monkeypatch):
     from poppy_coach.paths import MODELS_DIR
 
     model = ExerciseModel.load(MODELS_DIR / f"{exercise}.npz", exercise=exercise)
-    assert model.classifier is not None and len(model.calibration.loo_frames) > 300
+    assert model.classifier is not None and len(model.calibration.loo_pairs) > 300
 
     def no_training(*args, **kwargs):
         raise AssertionError("assessing must not train")

@@ -1,11 +1,12 @@
 """Assessment of one recorded execution against an exercise model (the paper's multi-level
 analysis): global score, body-part scores, temporal segments, recognised error and advice.
 
-The recording is trimmed by start detection, aligned to the ideal movement by DTW, scored
-frame by frame (log-likelihood under the GMM, calibrated to percent: ``model.Calibration``).
-Segments are the key-frame segments of the ideal movement (both strategies), mapped onto the
-recording's frames through the alignment, each scored on its own frames. ``to_json`` gives
-the schema documented in docs/analysis.md.
+The recording is trimmed by start detection, aligned to the ideal movement by open-end DTW,
+scored on the pairs (frame, ideal step) of the alignment (log-likelihood under the GMM,
+calibrated to percent; ideal steps never reached score 0: ``model.Calibration``). Segments
+are the key-frame segments of the ideal movement (both strategies), mapped onto the
+recording's frames through the alignment, each scored on its own pairs and steps; a segment the execution never reached scores 0 on an empty frame range at the
+recording's end. ``to_json`` gives the schema documented in docs/analysis.md.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ _GLOBAL = LEVELS.index("global")
 
 @dataclass(frozen=True)
 class SegmentScore:
-    """Frames [start, end) of the recording, matched to one segment of the ideal movement."""
+    """Frames [start, end) of the recording, matched to one segment of the ideal movement
+    (start == end: the execution stopped before it)."""
 
     start: int
     end: int
@@ -74,19 +76,22 @@ class Assessment:
 
 
 def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
-    """Score each ideal-movement segment on the recording frames aligned to it."""
+    """Score each ideal-movement segment on the alignment's pairs in it and its steps never
+    reached (scoring 0), over the recording frames aligned to it."""
     i, j = scored.alignment.path[:, 0], scored.alignment.path[:, 1]
+    pairs = scored.pair_scores[:, _GLOBAL]
+    calibration = model.calibration_for(scored)
+    end = int(i.max()) + 1 + scored.start
     out = []
     for strategy in STRATEGIES:
         for seg in model.segments[strategy]:
             frames = np.unique(i[(j >= seg.start) & (j < seg.end)])
-            if not len(frames):
-                continue
-            score = model.calibration_for(scored).percent(
-                "global", scored.frame_scores[frames, _GLOBAL])
-            out.append(SegmentScore(int(frames[0]) + scored.start,
-                                    int(frames[-1]) + 1 + scored.start, score, strategy,
-                                    seg.kind))
+            inside = (j >= seg.start) & (j < seg.end)
+            missing = seg.end - max(seg.start, scored.reached)
+            score = calibration.percent("global", pairs[inside], max(missing, 0))
+            first, last = ((int(frames[0]) + scored.start, int(frames[-1]) + 1 + scored.start)
+                           if len(frames) else (end, end))
+            out.append(SegmentScore(first, last, score, strategy, seg.kind))
     return out
 
 
@@ -98,8 +103,7 @@ def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
     was scored on positions only (derived orientations)."""
     if model.classifier is None or scored.positions_only:
         return None  # the classifier reads orientations too: none for derived ones
-    calibration = model.calibration_for(scored)
-    if calibration.percent("global", scored.frame_scores[:, _GLOBAL]) >= calibration.pass_score:
+    if model.percent(scored)["global"] >= model.calibration_for(scored).pass_score:
         return None
     prediction = model.classifier.predict(model.deviation_features(poses, scored))
     if prediction.label == CORRECT:
@@ -115,7 +119,7 @@ def assess(model: ExerciseModel, recording: Recording, language: str = "en",
            advice: AdviceBook | None = None) -> Assessment:
     """Assess one recording; ``advice`` defaults to the package's dictionary."""
     poses, scored = model.score(recording)
-    percent = model.percent(scored.frame_scores, scored.positions_only)
+    percent = model.percent(scored)
     error = recognise_error(model, poses, scored, advice or default_advice(), language)
     return Assessment(recording.source, model.exercise, percent["global"],
                       {p: percent[p] for p in BODY_PART_NAMES}, segment_scores(model, scored),

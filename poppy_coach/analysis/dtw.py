@@ -25,7 +25,8 @@ class Alignment:
     """Result of a DTW alignment of x (N frames) to y (M frames).
 
     Attributes:
-        path: (L, 2) int pairs (i, j), monotone, from (0, 0) to (N-1, M-1).
+        path: (L, 2) int pairs (i, j), monotone, from (0, 0) to (N-1, M-1), or to
+            (N-1, J) with J <= M-1 for an open-end alignment.
         cost: total cost along the path (sum of the matched cells' costs).
     """
 
@@ -73,28 +74,35 @@ def cost_matrix(x: np.ndarray, y: np.ndarray, manifold: ProductManifold) -> np.n
     return np.sqrt(total)
 
 
-def band_limits(n: int, m: int, band: float = DEFAULT_BAND) -> tuple[np.ndarray, np.ndarray]:
+def band_limits(n: int, m: int, band: float = DEFAULT_BAND, open_end: bool = False
+                ) -> tuple[np.ndarray, np.ndarray]:
     """Columns [lo[i], hi[i]) allowed in row i: a band of half-width ``band * max(n, m)``
-    around the diagonal from (0, 0) to (n-1, m-1); always wide enough to join the corners."""
+    around the diagonal from (0, 0) to (n-1, m-1); always wide enough to join the corners.
+    With ``open_end`` x may lag the diagonal without limit (it may stop before the end of
+    y: an incomplete execution), but still not run ahead of it by more than the band."""
     radius = max(1, int(np.ceil(band * max(n, m))))
     centre = np.arange(n) * (m - 1) / max(n - 1, 1)
     lo = np.clip(np.floor(centre - radius).astype(int), 0, m - 1)
     hi = np.clip(np.ceil(centre + radius).astype(int) + 1, 1, m)
     lo[0], hi[-1] = 0, m
+    if open_end:
+        lo[:] = 0
     # Monotone limits keep every row reachable from the previous one.
     return np.minimum.accumulate(lo[::-1])[::-1], np.maximum.accumulate(hi)
 
 
-def accumulate(cost: np.ndarray, band: float = DEFAULT_BAND) -> np.ndarray:
+def accumulate(cost: np.ndarray, band: float = DEFAULT_BAND, open_end: bool = False
+               ) -> np.ndarray:
     """(N, M) cost -> (N, M) accumulated cost D, infinite outside the band.
 
     D[i, j] = c[i, j] + min(D[i-1, j], D[i-1, j-1], D[i, j-1]). Within row i the dependency
     on D[i, j-1] is a min-plus prefix: with a[j] = c[i, j] + min(D[i-1, j], D[i-1, j-1]) and
     S the running sum of c[i, :], D[i, j] = min_k<=j (a[k] + S[j] - S[k]), that is
-    S + minimum.accumulate(a - S): one vectorised pass per row.
+    S + minimum.accumulate(a - S): one vectorised pass per row. ``open_end``: the band of
+    ``band_limits(..., open_end=True)``.
     """
     n, m = cost.shape
-    lo, hi = band_limits(n, m, band)
+    lo, hi = band_limits(n, m, band, open_end)
     d = np.full((n, m), np.inf)
     prev = np.full(m + 1, np.inf)  # prev[j + 1] = D[i-1, j]; prev[0] = D[i-1, -1] = inf
     for i in range(n):
@@ -110,9 +118,23 @@ def accumulate(cost: np.ndarray, band: float = DEFAULT_BAND) -> np.ndarray:
     return d
 
 
-def backtrack(d: np.ndarray) -> np.ndarray:
-    """(L, 2) optimal path through an accumulated cost matrix, from (0, 0) to the end."""
-    i, j = d.shape[0] - 1, d.shape[1] - 1
+def open_end_column(d: np.ndarray) -> int:
+    """The column where an open-end path (``accumulate(..., open_end=True)``) leaves the last
+    row: the least cost normalised by the lengths of the two sequences aligned,
+    D[n-1, j] / (n + j + 1) (a path to (n-1, j) crosses at most n + j cells). Going on
+    along y then pays only where y is matched clearly better than the path so far (below
+    about half its mean cell cost, for a path near the diagonal): a part of the movement that is not in x, a held posture
+    included, is not claimed for a slightly lower unnormalised cost per cell. (The mean
+    cost per cell, or the symmetric pattern weighing diagonals twice, claimed most of the
+    held posture of a KERAAL CTK demo cut to its first quarter.)"""
+    n, m = d.shape
+    return int(np.argmin(d[-1] / (n + np.arange(m) + 1)))
+
+
+def backtrack(d: np.ndarray, end: int | None = None) -> np.ndarray:
+    """(L, 2) optimal path through an accumulated cost matrix, from (0, 0) to the last row
+    at column ``end`` (None: the last column)."""
+    i, j = d.shape[0] - 1, d.shape[1] - 1 if end is None else int(end)
     path = [(i, j)]
     while i > 0 or j > 0:
         if i == 0:
@@ -127,12 +149,20 @@ def backtrack(d: np.ndarray) -> np.ndarray:
     return np.array(path[::-1])
 
 
+def align_costs(cost: np.ndarray, band: float = DEFAULT_BAND, open_end: bool = False
+                ) -> Alignment:
+    """DTW from a cost matrix (N, M). ``open_end``: the path may end at any column of the
+    last row (``open_end_column``): x may cover only the beginning of y."""
+    d = accumulate(cost, band, open_end)
+    end = open_end_column(d) if open_end else d.shape[1] - 1
+    return Alignment(backtrack(d, end), float(d[-1, end]))
+
+
 def align(x: np.ndarray, y: np.ndarray, manifold: ProductManifold,
-          band: float = DEFAULT_BAND) -> Alignment:
-    """Align pose sequence x (N, ambient) to y (M, ambient) on ``manifold``."""
-    cost = cost_matrix(x, y, manifold)
-    d = accumulate(cost, band)
-    return Alignment(backtrack(d), float(d[-1, -1]))
+          band: float = DEFAULT_BAND, open_end: bool = False) -> Alignment:
+    """Align pose sequence x (N, ambient) to y (M, ambient) on ``manifold`` (``open_end``:
+    see ``align_costs``)."""
+    return align_costs(cost_matrix(x, y, manifold), band, open_end)
 
 
 def warp_to(x: np.ndarray, y: np.ndarray, manifold: ProductManifold,

@@ -3,7 +3,7 @@ an exercise, global and body-part scores, plus detection AUC and body-part accur
 
 No recording is scored by a model that saw it. With n correct demos there are n folds:
 fold k is the model fitted without demo k (the fit's own leave-one-out pass), its percent
-calibrated on the other demos' held-out frames only. Demo k is scored by fold k; every
+calibrated on the other demos' held-out steps only. Demo k is scored by fold k; every
 erroneous recording by every fold (the table shows the mean), so correct and erroneous
 recordings meet the same models and calibrations (as in the paper: trained on some
 executions, tested on others). Error labels are predicted by a classifier refitted without
@@ -21,7 +21,7 @@ import numpy as np
 
 from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier
 from poppy_coach.analysis.features import BODY_PART_NAMES
-from poppy_coach.analysis.model import LEVELS, Calibration, ExerciseModel
+from poppy_coach.analysis.model import LEVELS, ExerciseModel, calibration_from, level_percents
 from poppy_coach.analysis.skeleton import Recording
 
 ARMS = ("left_arm", "right_arm")
@@ -92,10 +92,6 @@ class ExerciseResult:
         return float(np.mean([r.predicted == t for r, t in zip(self.rows, self._truth)]))
 
 
-def _percent(calibration: Calibration, frame_scores: np.ndarray) -> dict[str, float]:
-    return {lv: calibration.percent(lv, frame_scores[:, k]) for k, lv in enumerate(LEVELS)}
-
-
 def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
                     x: np.ndarray, passed: bool) -> tuple[str, float]:
     """Label of recording k by a classifier fitted without it; "correct" when its score
@@ -116,7 +112,7 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
     recording, error code, body part). ``hyper``: ExerciseModel.fit_report's.
 
     Fold k is the model fitted without correct demo k, calibrated on the other demos'
-    held-out frames. Demo k is scored by fold k; an erroneous recording by every fold (the
+    held-out steps. Demo k is scored by fold k; an erroneous recording by every fold (the
     mean is reported), so that correct and erroneous recordings meet the same models.
     """
     model, report = ExerciseModel.fit_report(
@@ -124,23 +120,18 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
     features = report.error_features + report.loo_features
     labels = report.error_labels + [CORRECT] * len(report.loo_features)
     n_err = len(errors)
-    folds = []
-    for k in range(len(correct)):
-        others = [s.frame_scores for i, s in enumerate(report.loo) if i != k]
-        fold = Calibration(np.concatenate(others), np.zeros((0, len(LEVELS))),
-                           np.zeros((0, len(LEVELS))))
-        fold.pass_score = min(fold.percent("global", f[:, 0]) for f in others)
-        folds.append(fold)
+    folds = [calibration_from([s for i, s in enumerate(report.loo) if i != k])
+             for k in range(len(correct))]
     rows, fold_scores = [], []
     for k, (name, _) in enumerate(correct):
-        pct = _percent(folds[k], report.loo[k].frame_scores)
+        pct = level_percents(folds[k], report.loo[k])
         predicted, confidence = _held_out_label(features, labels, n_err + k,
                                                 report.loo_features[k],
                                                 pct["global"] >= folds[k].pass_score)
         rows.append(Row(name, "correct", "", "", pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
     for k, (name, rec, error, part) in enumerate(errors):
-        per_fold = [_percent(cal, model.score_with(core, rec)[1].frame_scores)
+        per_fold = [level_percents(cal, model.score_with(core, rec)[1])
                     for core, cal in zip(report.loo_cores, folds)]
         fold_scores.append([p["global"] for p in per_fold])
         pct = {lv: float(np.mean([p[lv] for p in per_fold])) for lv in LEVELS}

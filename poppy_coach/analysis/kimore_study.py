@@ -143,7 +143,7 @@ def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict
         if groups[subject] == EXPERT:
             continue
         reps = split_repetitions(recording, signal)
-        offline = [model.percent(model.score(r)[1].frame_scores)["global"] for r in reps]
+        offline = [model.percent(model.score(r)[1])["global"] for r in reps]
         live = live_scores(model, recording)
         result.subjects.append(SubjectResult(
             subject, groups[subject], clinical.get(subject, float("nan")),

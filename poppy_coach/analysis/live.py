@@ -15,9 +15,10 @@ Per frame, at a cost that does not depend on how long the stream has run:
     log-likelihoods log p(pose | t) at their aligned ideal times, computed in batches of a
     few frames as they come), then SegmentScored and SegmentBoundary.
 
-At the end of a repetition, both of its ends are known: its cost rows are aligned again by
-the offline DTW (closed ends, the model's band), its frames rescored at those ideal times,
-and the model's own code gives the percents (calibration), the segments
+At the end of a repetition, its start is known: its cost rows are aligned again by the
+offline DTW (open end, the model's band, as ``model.score``), its frames rescored at those
+ideal times, and the model's own code gives the percents (calibration over the alignment's
+pairs, the ideal steps not reached scoring 0), the segments
 (``assessment.segment_scores``) and the error (``assessment.recognise_error``): the
 repetition is assessed exactly as ``assess`` assesses a recording of it, in a few
 milliseconds. ErrorRecognised (when confident) and RepetitionEnded follow. Frames of the
@@ -418,15 +419,29 @@ class LiveAssessor:
     def _rows(self, first: int, last: int) -> np.ndarray:
         return np.arange(first, last + 1) % self._ring
 
-    def _level_percent(self, rows: np.ndarray, level: int) -> float:
-        """Mean percent of the frames at a level, leaving out the frames where the level's
-        joints were occluded (all of them are kept when too few would be left)."""
-        frames = self._frame_scores[rows, level]
+    def _hidden(self, rows: np.ndarray, level: int) -> np.ndarray | None:
+        """Frames where the level's joints were occluded, to leave out; None when too few
+        clean frames would be left (then all are kept)."""
         hidden = (self._occluded[rows].any(axis=1) if LEVELS[level] == "global"
                   else self._occluded[rows, BODY_PART_NAMES.index(LEVELS[level])])
-        if (~hidden).mean() >= _MIN_KEPT:
-            frames = frames[~hidden]
-        return self._calibration.percent(LEVELS[level], frames)
+        return hidden if (~hidden).mean() >= _MIN_KEPT else None
+
+    def _level_percent(self, rows: np.ndarray, level: int) -> float:
+        """Mean percent of the frames at a level, leaving out the occluded ones: the online
+        segment scores, before the repetition's final alignment gives its steps."""
+        frames = self._frame_scores[rows, level]
+        hidden = self._hidden(rows, level)
+        return self._calibration.percent(LEVELS[level],
+                                         frames if hidden is None else frames[~hidden])
+
+    def _final_percent(self, rows: np.ndarray, scored: Scored, level: int) -> float:
+        """The repetition's percent at a level (as ``model.percent``), leaving out the pairs
+        of occluded frames (unknown, not failed)."""
+        pairs = scored.pair_scores[:, level].copy()
+        hidden = self._hidden(rows, level)
+        if hidden is not None:
+            pairs[hidden[scored.alignment.path[:, 0]]] = np.nan
+        return self._calibration.percent(LEVELS[level], pairs, scored.missing)
 
     def _score_online(self, last: int) -> None:
         """Global log p(pose | t) of the aligned frames not scored yet, up to ``last``, at
@@ -455,22 +470,21 @@ class LiveAssessor:
 
     def _final_alignment(self, rows: np.ndarray) -> Scored:
         """The repetition's frames aligned to the ideal movement with both ends known, by
-        the offline DTW (``dtw.accumulate``, ``dtw.backtrack``) on the cost rows kept frame
-        by frame, and scored at their aligned ideal times: the repetition scored as
+        the offline open-end DTW (``dtw.align_costs``) on the cost rows kept frame by
+        frame, and scored at their aligned ideal times: the repetition scored as
         ``model.score`` scores a recording. O(repetition x ideal steps), once per
         repetition; the online alignment drove the events during the movement (its argmin
         may jump between similar phases, and the classifier reads deviations phase by
         phase)."""
         model = self.model
-        d = dtw.accumulate(self._cost_rows[rows], model.band)
-        alignment = dtw.Alignment(dtw.backtrack(d), float(d[-1, -1]))
+        alignment = dtw.align_costs(self._cost_rows[rows], model.band, open_end=True)
         j = alignment.index_of_x(len(rows))
         times = model.ideal_times[j]
         points = np.concatenate([times[:, None], self._poses[rows]], axis=1)
         frame_scores = self._scorer.batch(points) + self._time_terms[j]
         self._ideal_index[rows] = j
         self._frame_scores[rows] = frame_scores
-        return Scored(0, alignment, j, times, frame_scores, frame_scores.mean(axis=0),
+        return Scored(0, alignment, j, times, frame_scores, len(model.ideal_times),
                       self.positions_only)
 
     def _end(self, end: int) -> list[LiveEvent]:
@@ -483,11 +497,13 @@ class LiveAssessor:
         t_end = float(self._times[end % self._ring])
         events += self._close_segment(end, t_end)
         scored = self._final_alignment(rows)
-        percents = {lv: self._level_percent(rows, n) for n, lv in enumerate(LEVELS)}
+        percents = {lv: self._final_percent(rows, scored, n) for n, lv in enumerate(LEVELS)}
         error = self._error(rows, scored)
+        last = len(rows) - 1  # a segment never reached is empty at the repetition's end
         segments = [{"index": n, "kind": seg.kind,
-                     "start": float(self._times[rows[seg.start]]),
-                     "end": float(self._times[rows[seg.end - 1]]), "score": seg.score}
+                     "start": float(self._times[rows[min(seg.start, last)]]),
+                     "end": float(self._times[rows[min(max(seg.end - 1, seg.start), last)]]),
+                     "score": seg.score}
                     for n, seg in enumerate(s for s in segment_scores(self.model, scored)
                                             if s.strategy == self.strategy)]
         if error is not None:

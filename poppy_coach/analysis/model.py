@@ -14,10 +14,15 @@ Learning (``ExerciseModel.fit``):
  7. the error classifier on tangent-space deviations (``classifier``), when erroneous
     recordings are given.
 
-Scoring a pose sequence: align it to the ideal movement (DTW), give each frame the time of
-its ideal pose, take the GMM log-likelihood of (t, pose) per frame (all joints, or the
-marginal over one body part's joints), average over frames. The per-frame functions
-(``frame_log_likelihood``, ``deviation``) take one frame as well as a sequence.
+Scoring a pose sequence: align it to the ideal movement (open-end DTW: the execution may
+stop before the end of the movement), give each frame the time of its ideal pose, take the
+GMM log-likelihood of (t, pose) per frame (all joints, or the marginal over one body part's
+joints). The scoring unit is the pair (frame, ideal step) of the alignment path, not the
+frame: a frame stretched over a long part of the ideal movement counts for each of its
+steps, a run of extra frames piled on one step for each frame, and each ideal step never
+reached counts as one pair scoring 0 %; so a recording's percent is the share of the whole
+ideal movement done as well as the experts (``Calibration.percent``). The per-frame functions (``frame_log_likelihood``,
+``deviation``) take one frame as well as a sequence.
 
 File: one ``.npz`` per exercise (``save``/``load``), no pickle: numeric arrays plus a
 ``metadata`` array holding UTF-8 JSON (format name, version, exercise, labels, shapes).
@@ -47,7 +52,7 @@ from poppy_coach.errors import ModelError
 from poppy_coach.fileio import atomic_write_bytes
 
 MODEL_FORMAT = "poppy-coach-exercise-model"
-MODEL_VERSION = 1
+MODEL_VERSION = 2  # 2: calibration over alignment pairs, open-end alignment
 LEVELS: tuple[str, ...] = ("global",) + BODY_PART_NAMES
 DEFAULT_COMPONENTS = 6
 # Covariance regularisation, in the features' units (radians, spine lengths): about the
@@ -71,19 +76,24 @@ def level_factors(level: str, positions_only: bool = False) -> tuple[int, ...] |
 class Calibration:
     """Log-likelihood -> percent, learned from held-out expert demonstrations.
 
-    Each expert demo is scored by a model fitted without it (leave-one-out); its per-frame
-    log-likelihoods at each level form ``loo_frames``: how an unseen correct execution
-    scores, frame by frame. A frame scores 100 * min(1, 2 F), F being the fraction of those
-    held-out expert frames that scored lower: 100 % from the experts' median up, 10 % at
+    The unit is the pair (frame, ideal step) of the alignment path (``Scored.pair_scores``:
+    the frame's log-likelihood at that step's time), so that every part of the ideal
+    movement counts at least by its length in the experts' time (a frame matched to many
+    steps counts for each) and every frame of the execution at least once. Each expert demo
+    is scored by a model fitted without it (leave-one-out), exactly as any recording is;
+    its pairs' log-likelihoods at each level form ``loo_pairs``: how an unseen correct
+    execution scores. A pair scores 100 * min(1, 2 F), F being the fraction of those
+    held-out expert pairs that scored lower: 100 % from the experts' median up, 10 % at
     their 5th percentile. Below it the score keeps falling, never reaching 0 (so that two
     poor executions are still told apart): 10 % / (1 + d / s), with d the distance below
     the 5th percentile and s the experts' own spread (median - 5th percentile): 5 % one
-    spread below, 1 % nine spreads below. A recording or a segment scores the mean of its
-    frames: the share of the movement done as well as the experts, softly. No constant in
-    log-likelihood units is set by hand; only the experts' own scores are used.
+    spread below, 1 % nine spreads below. A recording or a segment scores the mean over its
+    pairs and its ideal steps never reached (open-end alignment), which score 0: the share
+    of the movement done as well as the experts. No constant in log-likelihood units is set
+    by hand; only the experts' own scores are used.
     """
 
-    loo_frames: np.ndarray  # (n_frames, len(LEVELS)) held-out expert frame log-likelihoods
+    loo_pairs: np.ndarray  # (n_pairs, len(LEVELS)) held-out expert pair log-likelihoods
     loo_scores: np.ndarray  # (n_demos, len(LEVELS)) their means per demo
     train_scores: np.ndarray  # (n_demos, len(LEVELS)) in-sample means per demo
     # Global percent of the worst held-out expert demo: an execution scoring at least this
@@ -91,22 +101,26 @@ class Calibration:
     pass_score: float = float("inf")
 
     def __post_init__(self) -> None:
-        self._sorted = np.sort(np.asarray(self.loo_frames, dtype=float), axis=0)
+        self._sorted = np.sort(np.asarray(self.loo_pairs, dtype=float), axis=0)
         self._q05, self._median = np.quantile(self._sorted, [TAIL_QUANTILE, 0.5], axis=0)
 
-    def frame_percent(self, level: str, frame_scores: float | np.ndarray) -> np.ndarray:
-        """Per-frame log-likelihood(s) at a level -> percent(s), same shape."""
+    def pair_percent(self, level: str, pair_scores: float | np.ndarray) -> np.ndarray:
+        """Pair log-likelihood(s) at a level -> percent(s), same shape."""
         k = LEVELS.index(level)
-        x = np.asarray(frame_scores, dtype=float)
+        x = np.asarray(pair_scores, dtype=float)
         fraction = np.searchsorted(self._sorted[:, k], x) / len(self._sorted)
         body = 100.0 * np.minimum(1.0, 2.0 * fraction)
         spread = max(self._median[k] - self._q05[k], 1e-9)
         tail = 200.0 * TAIL_QUANTILE / (1.0 + np.maximum(self._q05[k] - x, 0.0) / spread)
         return np.where(x >= self._q05[k], np.maximum(body, 200.0 * TAIL_QUANTILE), tail)
 
-    def percent(self, level: str, frame_scores: np.ndarray) -> float:
-        """Frames' log-likelihoods at a level -> the recording's (or segment's) percent."""
-        return float(np.mean(self.frame_percent(level, frame_scores)))
+    def percent(self, level: str, pair_scores: np.ndarray, missing: int = 0) -> float:
+        """Log-likelihoods of the pairs of a movement (or segment) at a level (NaN: unknown,
+        left out), and its number of ideal steps never reached (scoring 0) -> percent."""
+        x = np.asarray(pair_scores, dtype=float)
+        x = x[~np.isnan(x)]
+        total = len(x) + missing
+        return float(np.sum(self.pair_percent(level, x)) / total) if total > 0 else 0.0
 
 
 @dataclass
@@ -125,12 +139,13 @@ class Scored:
 
     Attributes:
         start: first frame used (start detection), in the sequence given.
-        alignment: DTW of the frames [start:] (x) to the ideal movement (y).
+        alignment: open-end DTW of the frames [start:] (x) to the ideal movement (y).
         ideal_index: (T',) ideal time step of each frame from ``start``.
         times: (T',) the time (0..1) of those steps.
         frame_scores: (T', len(LEVELS)) per-frame log-likelihoods.
-        scores: (len(LEVELS),) their means.
+        n_steps: number of steps of the ideal movement.
         positions_only: scored on the joint positions only (orientations derived).
+    The percent's unit (``Calibration``): ``pair_scores``, and ``missing`` steps.
     """
 
     start: int
@@ -138,8 +153,33 @@ class Scored:
     ideal_index: np.ndarray
     times: np.ndarray
     frame_scores: np.ndarray
-    scores: np.ndarray
+    n_steps: int
     positions_only: bool = False
+
+    @property
+    def pair_scores(self) -> np.ndarray:
+        """(L, len(LEVELS)) log-likelihoods of the path's pairs (frame, ideal step): the
+        frame's, scored at the time of the first step it is matched to (``ideal_index``)."""
+        return self.frame_scores[self.alignment.path[:, 0]]
+
+    @property
+    def reached(self) -> int:
+        """Ideal steps reached: 0 .. reached - 1 (the open-end path visits every one)."""
+        return int(self.alignment.path[-1, 1]) + 1
+
+    @property
+    def missing(self) -> int:
+        return self.n_steps - self.reached
+
+    @property
+    def coverage(self) -> float:
+        """Share of the ideal movement's steps the execution reached."""
+        return self.reached / self.n_steps
+
+    @property
+    def scores(self) -> np.ndarray:
+        """(len(LEVELS),) mean pair log-likelihoods."""
+        return self.pair_scores.mean(axis=0)
 
 
 @dataclass
@@ -205,21 +245,31 @@ def _score(core: CoreFit, poses: np.ndarray, start: int, band: float,
     x = poses[start:]
     if positions_only:
         manifold, amb, _ = pose_manifold().sub_manifold(position_factors(with_time=False))
-        alignment = dtw.align(x[:, amb], core.ideal_means[:, amb], manifold, band)
+        alignment = dtw.align(x[:, amb], core.ideal_means[:, amb], manifold, band,
+                              open_end=True)
     else:
-        alignment = dtw.align(x, core.ideal_means, pose_manifold(), band)
+        alignment = dtw.align(x, core.ideal_means, pose_manifold(), band, open_end=True)
     j = alignment.index_of_x(len(x))
     t = core.ideal_times[j]
     frame = np.stack([frame_log_likelihood(core.gmm, t, x, lv, positions_only)
                       for lv in LEVELS], axis=1)
-    return Scored(start, alignment, j, t, frame, frame.mean(axis=0), positions_only)
+    return Scored(start, alignment, j, t, frame, len(core.ideal_times), positions_only)
 
 
-def _calibration(loo: list[Scored], train: np.ndarray) -> Calibration:
-    calibration = Calibration(np.concatenate([s.frame_scores for s in loo]),
-                              np.array([s.scores for s in loo]), train)
-    calibration.pass_score = min(calibration.percent("global", s.frame_scores[:, 0])
-                                 for s in loo)
+def level_percents(calibration: Calibration, scored: Scored) -> dict[str, float]:
+    """{level: percent} of a scored sequence under a calibration."""
+    return {lv: calibration.percent(lv, scored.pair_scores[:, k], scored.missing)
+            for k, lv in enumerate(LEVELS)}
+
+
+def calibration_from(loo: list[Scored], train: np.ndarray | None = None) -> Calibration:
+    """The calibration of held-out expert demos ``loo`` (each scored by a model fitted
+    without it): their pairs, and the worst one's global percent as the pass score."""
+    empty = np.zeros((0, len(LEVELS)))
+    calibration = Calibration(np.concatenate([s.pair_scores for s in loo]),
+                              np.array([s.scores for s in loo]),
+                              empty if train is None else train)
+    calibration.pass_score = min(level_percents(calibration, s)["global"] for s in loo)
     return calibration
 
 
@@ -314,7 +364,7 @@ class ExerciseModel:
             loo_positions.append(_score(held_out, trimmed[k], 0, band, True))
             loo_cores.append(held_out)
             loo_features.append(_classifier_features(held_out, trimmed[k], scored))
-        calibration = _calibration(loo, train)
+        calibration = calibration_from(loo, train)
         # The ideal movement is smoother than any recording (no sensor jitter), so its key
         # frames come from its own Otsu threshold.
         window = _window(window_seconds, correct[0])
@@ -328,7 +378,7 @@ class ExerciseModel:
                     meta={"n_components": int(core.gmm.n_components_), "reg_covar": reg_covar,
                           "correct": [r.source for r in correct],
                           "errors": [r.source for r, _, _ in errors]},
-                    position_calibration=_calibration(loo_positions, train_positions))
+                    position_calibration=calibration_from(loo_positions, train_positions))
         error_features = [model.classifier_features(r) for r, _, _ in errors]
         error_labels = [make_label(e, p) for _, e, p in errors]
         if errors:
@@ -369,11 +419,9 @@ class ExerciseModel:
         """The calibration of the kind of scores (all factors, or positions only)."""
         return self.position_calibration if scored.positions_only else self.calibration
 
-    def percent(self, frame_scores: np.ndarray, positions_only: bool = False
-                ) -> dict[str, float]:
-        """Per-frame level scores (T, len(LEVELS)) -> {level: percent}."""
-        cal = self.position_calibration if positions_only else self.calibration
-        return {lv: cal.percent(lv, frame_scores[:, k]) for k, lv in enumerate(LEVELS)}
+    def percent(self, scored: Scored) -> dict[str, float]:
+        """A scored sequence -> {level: percent}, with the calibration of its kind."""
+        return level_percents(self.calibration_for(scored), scored)
 
     def deviation_features(self, poses: np.ndarray, scored: Scored) -> np.ndarray:
         """The classifier's input for a scored pose sequence: its mean tangent deviation."""
@@ -389,10 +437,10 @@ class ExerciseModel:
         arrays = {f"gmm_{k}": v for k, v in self.gmm.to_arrays().items()}
         arrays.update(ideal_times=self.ideal_times, ideal_means=self.ideal_means,
                       ideal_covariances=self.ideal_covariances,
-                      calibration_frames=self.calibration.loo_frames,
+                      calibration_pairs=self.calibration.loo_pairs,
                       calibration_loo=self.calibration.loo_scores,
                       calibration_train=self.calibration.train_scores,
-                      position_calibration_frames=self.position_calibration.loo_frames,
+                      position_calibration_pairs=self.position_calibration.loo_pairs,
                       position_calibration_loo=self.position_calibration.loo_scores,
                       position_calibration_train=self.position_calibration.train_scores)
         meta = {"format": MODEL_FORMAT, "version": MODEL_VERSION, "exercise": self.exercise,
@@ -479,10 +527,10 @@ class ExerciseModel:
         covs = get("ideal_covariances", (n_steps, tangent, tangent))
         def calibration(prefix: str, pass_key: str) -> Calibration:
             n_demos = arrays.get(f"{prefix}_loo", np.zeros((0, 0))).shape[0]
-            n_frames = arrays.get(f"{prefix}_frames", np.zeros((0, 0))).shape[0]
-            if n_frames == 0:
-                raise ModelError(source, "no calibration frames", where=f"key '{prefix}_frames'")
-            return Calibration(get(f"{prefix}_frames", (n_frames, len(LEVELS))),
+            n_pairs = arrays.get(f"{prefix}_pairs", np.zeros((0, 0))).shape[0]
+            if n_pairs == 0:
+                raise ModelError(source, "no calibration pairs", where=f"key '{prefix}_pairs'")
+            return Calibration(get(f"{prefix}_pairs", (n_pairs, len(LEVELS))),
                                get(f"{prefix}_loo", (n_demos, len(LEVELS))),
                                get(f"{prefix}_train", (n_demos, len(LEVELS))),
                                float(meta[pass_key]))

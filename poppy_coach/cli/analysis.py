@@ -135,12 +135,12 @@ def _learn(args: argparse.Namespace) -> int:
         print(f"  GMM: {model.gmm.n_components_} components over (t, pose), "
               f"ideal movement of {len(model.ideal_times)} steps; segments: "
               + ", ".join(f"{s} {len(v)}" for s, v in model.segments.items()))
-        print("  calibration: mean log-likelihood per frame, in-sample -> held out "
+        print("  calibration: mean log-likelihood per alignment pair, in-sample -> held out "
               "(leave-one-out), per demo:")
         for path, train, loo in zip(files["correct"], cal.train_scores, cal.loo_scores):
             print(f"    {Path(path).name}: " + "; ".join(
                 f"{lv} {t:.1f} -> {h:.1f}" for lv, t, h in zip(LEVELS, train, loo)))
-        print(f"  calibration frames: {len(cal.loo_frames)} held-out expert frames; "
+        print(f"  calibration pairs: {len(cal.loo_pairs)} held-out expert (frame, step) pairs; "
               f"100 % from their median, 10 % at their 5th percentile; no error advice "
               f"from {cal.pass_score:.0f} % (the worst held-out demo)")
         if model.classifier is not None:
