@@ -26,11 +26,11 @@ import tomli_w
 
 from poppy_coach.errors import ConfigError
 from poppy_coach.link.keys import name_problem
+from poppy_coach.phrases import LANGUAGES
 from poppy_coach.records import pseudonym_problem
 
 DEFAULT_PATH = Path("/etc/poppy-coach/config.toml")
 ENV_VAR = "POPPY_COACH_CONFIG"
-LANGUAGES = ("en", "fr")
 
 
 def _key(default: Any, doc: str, *, choices: tuple | None = None, minimum: float | None = None,

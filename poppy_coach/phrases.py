@@ -59,14 +59,21 @@ class PhraseBook:
         return name in self._entries
 
     def names(self) -> list[str]:
+        """Every phrase name, sorted."""
         return sorted(self._entries)
 
     def text(self, name: str, /, **fields: object) -> str:
+        """The sentence ``name`` with its ``{fields}`` filled in."""
         try:
             template = self._entries[name][self.language]
         except KeyError:
             raise InputError(None, f"no phrase named {name!r}") from None
-        return self._formatter.format(template, **fields)
+        try:
+            return self._formatter.format(template, **fields)
+        except KeyError as e:
+            raise InputError(None, f"needs the field {e.args[0]!r} (given: "
+                                   f"{', '.join(fields) or 'none'})",
+                             where=f"phrase {name!r} ({self.language})") from None
 
 
 def load_entries(directory: Path = PHRASES_DIR) -> dict[str, dict[str, str]]:

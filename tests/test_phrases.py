@@ -5,6 +5,7 @@ import tomllib
 
 import pytest
 
+from poppy_coach.errors import InputError
 from poppy_coach.phrases import LANGUAGES, PHRASES_DIR, PhraseBook, load_entries
 
 FILES = sorted(PHRASES_DIR.glob("*.toml"))
@@ -59,3 +60,8 @@ def test_words_agree_with_their_number(language, count, expected):
     book = PhraseBook.load(language)
     text = book.text("exercise_summary", count=count, score=80, best=90)
     assert expected in text
+
+
+def test_a_missing_field_names_the_phrase_and_the_field():
+    with pytest.raises(InputError, match="phrase 'exercise_summary'.*field 'count'"):
+        PhraseBook.load("en").text("exercise_summary", score=80, best=90)
