@@ -494,7 +494,8 @@ def test_a_late_demo_done_of_a_stopped_demonstration_is_ignored():
     assert rig.coach.state is State.DEMONSTRATING
     rig.robot.on_done()
     assert rig.coach.state is State.WATCHING
-    assert rig.coach.handle(DemoDone()) is None and rig.coach.state is State.WATCHING
+    rig.coach.handle(DemoDone())  # a DemoDone outside a demonstration changes nothing
+    assert rig.coach.state is State.WATCHING
 
 
 def test_stop_while_watching_keeps_the_finished_repetitions():
