@@ -12,8 +12,9 @@ import pytest
 from poppy_coach.analysis.orientation import bone_axis_error_degrees
 from poppy_coach.analysis.skeleton import Joint, Recording
 from poppy_coach.errors import RecordingError
-from poppy_coach.link.sources.blazepose import (LANDMARKS, kinect_positions, mirror_image,
-                                               read_blazepose, tracking_states)
+from poppy_coach.link.sources.blazepose import (LANDMARKS, NECK_FRACTION, SPINE_MID_FRACTION,
+                                               kinect_positions, mirror_image, read_blazepose,
+                                               tracking_states)
 from poppy_coach.link.sources.recording import read_any
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
@@ -83,6 +84,15 @@ def measured():
     for m in out:  # the figures docs/link.md reports (pytest -s shows them)
         print(f"{m['row']['blazepose']}: own {m['own']:.1f} deg, not mirrored "
               f"{m['plain']:.1f} deg, other exercises >= {m['other']:.1f} deg")
+    for exercise in sorted({m["row"]["exercise"] for m in out}):  # docs/link.md's table
+        ms = [m for m in out if m["row"]["exercise"] == exercise]
+        own = [m["own"] for m in ms]
+        gain = [m["plain"] - m["own"] for m in ms if _one_sided(m["row"])]
+        print(f"{exercise}: {len(ms)} files, same execution {np.median(own):.1f} "
+              f"({min(own):.1f}-{max(own):.1f}) deg, not mirrored "
+              f"{np.median([m['plain'] for m in ms]):.1f} deg, nearest other exercise "
+              f"{np.median([m['other'] for m in ms]):.1f} deg, one-sided gain of mirroring "
+              f"{np.median(gain) if gain else float('nan'):.1f} deg")
     return out
 
 
@@ -147,3 +157,28 @@ def test_bad_blazepose_files_name_the_frame(tmp_path):
     bad.write_text('{"positions": 3}')
     with pytest.raises(RecordingError, match="not a BlazePose"):
         read_blazepose(bad)
+
+
+def _fraction(positions: np.ndarray, start: Joint, joint: Joint, end: Joint) -> float:
+    """Median position of ``joint`` along start -> end, as a fraction of that segment."""
+    segment, offset = positions[:, end] - positions[:, start], positions[:, joint] - positions[:, start]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return float(np.nanmedian(np.sum(segment * offset, -1) / np.sum(segment * segment, -1)))
+
+
+def test_the_joints_blazepose_lacks_sit_where_kinect_puts_them():
+    """SPINE_MID_FRACTION and NECK_FRACTION against every Kinect recording here."""
+    paths = sorted((KERAAL / "kinect").glob("*/*.txt"))
+    paths += sorted((SHARED_DATA_DIR / "kimore").glob("**/JointPosition*.csv*"))
+    if not paths:
+        pytest.skip("no Kinect recordings under the shared data")
+    spine, neck = [], []
+    for path in paths:
+        p = read_recording(path).positions
+        spine.append(_fraction(p, Joint.SpineBase, Joint.SpineMid, Joint.SpineShoulder))
+        neck.append(_fraction(p, Joint.SpineShoulder, Joint.Neck, Joint.Head))
+    print(f"{len(paths)} recordings: SpineMid at {min(spine):.3f}-{max(spine):.3f} of "
+          f"SpineBase -> SpineShoulder, Neck at {min(neck):.2f}-{max(neck):.2f} of "
+          "SpineShoulder -> Head")
+    assert min(spine) <= SPINE_MID_FRACTION + 0.005 and SPINE_MID_FRACTION - 0.005 <= max(spine)
+    assert min(neck) <= NECK_FRACTION <= max(neck)

@@ -40,8 +40,9 @@ _MIRROR = [_L[n.replace("left", "@").replace("right", "left").replace("@", "righ
            for n in LANDMARKS]
 
 # Where Kinect v2 puts the joints BlazePose lacks, as fractions along a segment; measured on
-# the KERAAL and KIMORE Kinect recordings (the same for every person: 0.572-0.576 and
-# 0.30-0.40): SpineMid along SpineBase -> SpineShoulder, Neck along SpineShoulder -> Head.
+# the KERAAL and KIMORE Kinect recordings (0.572-0.576 and 0.27-0.40 across people,
+# tests/test_link_blazepose.py): SpineMid along SpineBase -> SpineShoulder, Neck along
+# SpineShoulder -> Head.
 SPINE_MID_FRACTION = 0.57
 NECK_FRACTION = 0.31
 
