@@ -1,12 +1,12 @@
 """The report's charts as PNG bytes, drawn with matplotlib (the optional extra "report").
 
-matplotlib is imported by ``charts_available`` and the functions here only, never at package
-import. Figures are made with ``matplotlib.figure.Figure`` and the Agg canvas, not pyplot:
+matplotlib is imported by the drawing functions here only, never at package import. Figures are made with ``matplotlib.figure.Figure`` and the Agg canvas, not pyplot:
 no global state, no display needed, safe in a service thread.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import io
 
 from poppy_coach.report.colours import ANCHORS, MISSING, score_rgb
@@ -18,11 +18,8 @@ PART_STYLES = {"spine": ("#4d4d4d", "s"), "left_arm": ("#2166ac", "^"),
 
 
 def charts_available() -> bool:
-    try:
-        import matplotlib  # noqa: F401
-    except ImportError:
-        return False
-    return True
+    """Whether matplotlib is installed (looked up, not imported)."""
+    return importlib.util.find_spec("matplotlib") is not None
 
 
 def _figure(width: float, height: float):

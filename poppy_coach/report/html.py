@@ -9,10 +9,11 @@ from __future__ import annotations
 import base64
 from datetime import datetime, timezone
 from html import escape
+from typing import Sequence
 
 from poppy_coach import __version__
 from poppy_coach.report.colours import score_hex
-from poppy_coach.report.summary import SessionSummary, ordered_body_parts
+from poppy_coach.report.summary import SegmentSpan, SessionSummary, ordered_body_parts
 
 STYLE = """
 body { font-family: sans-serif; margin: 1.5em; color: #222; max-width: 80em; }
@@ -37,7 +38,8 @@ def score_cell(score: float | None) -> str:
     return f'<td class="score" style="background:{score_hex(score)}">{score:.0f}</td>'
 
 
-def segment_bar(segments) -> str:
+def segment_bar(segments: Sequence[SegmentSpan]) -> str:
+    """A repetition's temporal segments as one bar of spans coloured by score."""
     if not segments:
         return '<span class="muted">-</span>'
     spans = "".join(

@@ -5,6 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from datetime import datetime
 from statistics import fmean
+from typing import Iterable
 
 from poppy_coach.records import Session, finite_or_none
 
@@ -70,6 +71,7 @@ class SessionSummary:
 
 
 def summarise(session: Session) -> SessionSummary:
+    """The report's rows of one session's repetition records."""
     summary = SessionSummary(session)
     for record in session.repetitions:
         start, end = finite_or_none(record.get("start")), finite_or_none(record.get("end"))
@@ -111,11 +113,12 @@ def segment_spans(segments: list) -> tuple[SegmentSpan, ...]:
                  for a, b, sc, k in zip(starts, ends, scores, kinds))
 
 
-def ordered_body_parts(parts) -> list[str]:
+def ordered_body_parts(parts: Iterable[str]) -> list[str]:
+    """The distinct parts, in BODY_PART_ORDER first, then any others sorted."""
     found = set(parts)
     return [p for p in BODY_PART_ORDER if p in found] + sorted(found - set(BODY_PART_ORDER))
 
 
-def _mean(values) -> float | None:
+def _mean(values: Iterable[float | None]) -> float | None:
     values = [v for v in values if v is not None]
     return fmean(values) if values else None
