@@ -1,7 +1,8 @@
 """The report's charts as PNG bytes, drawn with matplotlib (the optional extra "report").
 
-matplotlib is imported by the drawing functions here only, never at package import. Figures are made with ``matplotlib.figure.Figure`` and the Agg canvas, not pyplot:
-no global state, no display needed, safe in a service thread.
+matplotlib is imported by the drawing functions here only, never at package import. Figures
+are made with ``matplotlib.figure.Figure`` and the Agg canvas, not pyplot: no global state,
+no display needed, safe in a service thread.
 """
 
 from __future__ import annotations
