@@ -230,6 +230,12 @@ class KeyboardControl:
         return self._thread is not None
 
     def _run(self) -> None:
+        try:
+            self._read_lines()
+        except (OSError, ValueError) as e:  # the terminal went away: no keyboard, no crash
+            log.warning("keyboard control stopped: %s", e)
+
+    def _read_lines(self) -> None:
         fd = self._stream.fileno()
         buffer = b""
         while not self._stop.is_set():

@@ -89,9 +89,9 @@ class PublishedRecords:
         self.publisher = publisher
 
     def open_session(self, patient: str, started: datetime) -> Any:
-        log = self.records.open_session(patient, started)
-        self.publisher.begin_session(log.path.stem, patient=patient)
-        return log
+        session_log = self.records.open_session(patient, started)
+        self.publisher.begin_session(session_log.path.stem, patient=patient)
+        return session_log
 
     def __getattr__(self, name: str) -> Any:  # paths(), data_dir... of the wrapped records
         return getattr(self.records, name)

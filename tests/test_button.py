@@ -155,3 +155,14 @@ def test_keyboard_inactive_without_a_terminal():
         assert not keyboard.active
         keyboard.close()
     os.close(write_fd)
+
+
+def test_keyboard_whose_stream_closes_stops_quietly(caplog):
+    read_fd, write_fd = os.pipe()
+    stream = os.fdopen(read_fd, "r")
+    keyboard = KeyboardControl(PressHandlers(), stream, force=True, poll=0.05)
+    stream.close()  # select() on a closed descriptor fails in the keyboard's thread
+    keyboard._thread.join(2)
+    assert not keyboard._thread.is_alive() and "keyboard control stopped" in caplog.text
+    keyboard.close()
+    os.close(write_fd)
