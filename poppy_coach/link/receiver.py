@@ -116,6 +116,9 @@ class Receiver:
         self._on_frame, self._on_gap = on_frame, on_gap
         self._on_host_lost, self._on_host_back, self._on_stall = on_host_lost, on_host_back, on_stall
         self._stats = ReceiverStats()
+        # Three threads count and another may read: a Counter copied while a thread adds a
+        # new reason would fail ("dictionary changed size"), so the Counters take a lock.
+        self._stats_lock = threading.Lock()
         self._session: zenoh.Session | None = None
         self._threads: list[threading.Thread] = []
         self._closing = threading.Event()
@@ -174,7 +177,8 @@ class Receiver:
     @property
     def stats(self) -> ReceiverStats:
         """A snapshot of the counts."""
-        return self._stats.copy()
+        with self._stats_lock:
+            return self._stats.copy()
 
     @property
     def session(self) -> zenoh.Session | None:
@@ -204,7 +208,7 @@ class Receiver:
             try:
                 self._handle(sample.payload.to_bytes())
             except Exception:  # a bug must not silence the link; it is logged and counted
-                self._stats.callback_errors += 1
+                self._count_callback_error()
                 log.exception("receiver: frame handling failed")
 
     def _handle(self, data: bytes) -> None:
@@ -215,7 +219,6 @@ class Receiver:
             frame = decode(data, source=self.key)
         except FrameError as e:
             self._drop("malformed", e)
-            stats.malformed[e.reason] += 1
             return
         if self._new_stream:
             self._new_stream = False
@@ -303,7 +306,10 @@ class Receiver:
     # -- helpers --------------------------------------------------------------------------
 
     def _drop(self, reason: str, error: FrameError | None = None) -> None:
-        self._stats.dropped[reason] += 1
+        with self._stats_lock:
+            self._stats.dropped[reason] += 1
+            if error is not None:
+                self._stats.malformed[error.reason] += 1
         what = f"{reason}:{error.reason}" if error else reason
         if what not in self._warned:  # the first of each kind is worth a line; then count
             self._warned.add(what)
@@ -315,5 +321,9 @@ class Receiver:
         try:
             callback(*args)
         except Exception:  # exceptions in callbacks must not kill the receiver's threads
-            self._stats.callback_errors += 1
+            self._count_callback_error()
             log.exception("receiver: callback %s failed", getattr(callback, "__name__", callback))
+
+    def _count_callback_error(self) -> None:
+        with self._stats_lock:  # callbacks fail on any of the threads
+            self._stats.callback_errors += 1
