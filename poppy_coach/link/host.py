@@ -112,5 +112,5 @@ class Host:
                 log.warning("host: capture %d not sent: %s", seq, e)
                 continue
             stamp_send_time(data, time.time())
-            publisher.put(data)  # a bytearray is a payload too: bytes(data) was one copy more
+            publisher.put(data)  # put() takes the bytearray: no bytes() copy needed
             self.stats.published += 1
