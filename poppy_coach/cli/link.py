@@ -4,8 +4,12 @@ from __future__ import annotations
 
 import argparse
 import sys
+from typing import TYPE_CHECKING
 
 from poppy_coach.cli.options import add_config_option, positive_float
+
+if TYPE_CHECKING:
+    from poppy_coach.config import LinkConfig
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -27,15 +31,18 @@ def _add_link_options(parser: argparse.ArgumentParser) -> None:
                              "(repeatable; replaces link.listen)")
 
 
-def _link_config(args: argparse.Namespace):
+def _link_config(args: argparse.Namespace) -> "LinkConfig":
     import dataclasses
 
     from poppy_coach.config import load_config
+    from poppy_coach.link.keys import robot_key
 
     link = load_config(args.config).link
     changes = {k: getattr(args, k) for k in ("site", "robot", "connect", "listen")
                if getattr(args, k) is not None}
-    return dataclasses.replace(link, **changes)
+    link = dataclasses.replace(link, **changes)
+    robot_key(link.site, link.robot)  # --site/--robot checked as the file's, before any opening
+    return link
 
 
 def _add_host(commands: argparse._SubParsersAction) -> None:
@@ -68,7 +75,11 @@ def _run_host(args: argparse.Namespace) -> int:
 
     link = _link_config(args)
     source = open_source(args.sources, loop=args.loop, model=args.model)
-    session = open_session(link, lease=link.host_lease)
+    try:
+        session = open_session(link, lease=link.host_lease)
+    except BaseException:  # once running, the host closes its source
+        source.close()
+        raise
     try:
         host = Host(session, source, site=link.site, robot=link.robot,
                     speed=None if args.fast else args.speed, wait_for_receiver=args.wait)

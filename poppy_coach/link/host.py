@@ -33,7 +33,8 @@ class Host:
     """Publishes ``source`` on ``poppy-coach/<site>/<robot>/skeleton``.
 
     ``speed``: replay speed of recorded (non-live) sources: 1 = real time, 2 = twice as fast,
-    None = as fast as possible. Live sources are published as they come.
+    None = as fast as possible. Live sources are published as they come; ``run`` closes
+    the source when it returns.
     ``wait_for_receiver``: seconds to wait for a subscriber before the first frame (a
     replay then starts when the robot listens); None = start at once. ``session`` stays
     the caller's (close it after ``run`` returns).
