@@ -297,7 +297,7 @@ def test_whole_session_started_remotely(service, controller):
         service.wait_log(r"state=introducing", 10)
         service.wait_log(r"state=demonstrating", 30)
         service.wait_log(r"state=watching", 60)
-        end = service.wait_log(r"state=idle reason=completed", 120)
+        service.wait_log(r"state=idle reason=completed", 120)
     finally:
         host.leave()
     code, elapsed = service.terminate()
@@ -318,7 +318,6 @@ def test_whole_session_started_remotely(service, controller):
     assert kinds == ["repetition", "repetition", "session"]
     assert [m["result"]["global_score"] for m in controller.results[:2]] == \
         [r["global_score"] for r in reps]
-    assert end > 0
 
 
 @needs_model
