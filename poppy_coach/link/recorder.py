@@ -88,7 +88,6 @@ def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
     return RecordResult(out, writer.frames, receiver.stats)
 
 
-
 class _Writer(threading.Thread):
     """Appends queued frames to the recording; None ends it. A write that fails (disk
     full, file removed) ends the recording: ``error`` holds why, ``on_failure()`` is called."""
