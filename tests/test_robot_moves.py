@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.robot.exercise import load_exercise
 from poppy_coach.robot.moves import Move, MotionError, load_move, save_move
 from poppy_coach.robot.parts import motors_of, mirror_sign
 from poppy_coach.robot.player import check_speed
@@ -150,3 +151,29 @@ def test_pypots_own_player_plays_a_saved_move(tmp_path):
         player.wait_to_stop()
         time.sleep(0.1)
         assert robot.positions(["head_z"])["head_z"] == pytest.approx(12, abs=1.0)
+
+
+GOOD_EXERCISE = {"format": "poppy-coach-exercise", "version": 1, "name": "T",
+                 "steps": [{"move": "lift", "cues": [{"at": 0.5, "phrase": "breathe_in"}]},
+                           {"pause": 1.0}]}
+
+
+@pytest.mark.parametrize("change, where", [
+    ({"version": 2}, "key 'version'"),
+    ({"steps": []}, "key 'steps'"),
+    ({"instructions": ["Not a name"]}, "key 'instructions'"),
+    ({"steps": [{"move": "lift", "pause": 1.0}]}, "steps[0]"),
+    ({"steps": [{"pause": 1.0}, {"move": "lift", "speed": 0}]}, "steps[1].speed"),
+    ({"steps": [{"move": "lift", "mirror": "false"}]}, "steps[0].mirror"),
+    ({"steps": [{"pause": -1}]}, "steps[0].pause"),
+    ({"steps": [{"pause": 1, "cues": [{"at": 0.2}]}]}, "steps[0].cues[0]"),
+    ({"steps": [{"pause": 1, "cues": [{"phrase": "breathe_in"}]}]}, "steps[0].cues[0].at"),
+])
+def test_bad_exercise_files_name_the_key(tmp_path, change, where):
+    path = tmp_path / "T.exercise.json"
+    path.write_text(json.dumps(GOOD_EXERCISE))
+    assert len(load_exercise("T", tmp_path).steps) == 2
+    path.write_text(json.dumps({**GOOD_EXERCISE, **change}))
+    with pytest.raises(MotionError) as e:
+        load_exercise("T", tmp_path)
+    assert str(e.value).startswith(f"{path}: {where}:"), str(e.value)

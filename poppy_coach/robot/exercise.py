@@ -121,6 +121,12 @@ def _number(value: Any, source: Path | None, where: str, positive: bool = False)
     return float(value)
 
 
+def _flag(value: Any, source: Path | None, where: str) -> bool:
+    if not isinstance(value, bool):  # "false" would otherwise read as True
+        raise MotionError(source, f"must be true or false, not {value!r}", where=where)
+    return value
+
+
 def parse_exercise(doc: Any, source: Path | None = None) -> Exercise:
     """Check an exercise document; errors name the file and the key at fault."""
     if not isinstance(doc, dict) or doc.get("format") != FORMAT:
@@ -157,8 +163,10 @@ def parse_exercise(doc: Any, source: Path | None = None) -> Exercise:
             check_name(s["move"])
             steps.append(Step(move=s["move"],
                               speed=_number(s.get("speed", 1.0), source, f"{where}.speed", True),
-                              mirror=bool(s.get("mirror", False)),
-                              reverse=bool(s.get("reverse", False)), cues=tuple(cues)))
+                              mirror=_flag(s.get("mirror", False), source, f"{where}.mirror"),
+                              reverse=_flag(s.get("reverse", False), source,
+                                            f"{where}.reverse"),
+                              cues=tuple(cues)))
         else:
             steps.append(Step(pause=_number(s["pause"], source, f"{where}.pause"),
                               cues=tuple(cues)))
