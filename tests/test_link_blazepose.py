@@ -161,7 +161,8 @@ def test_bad_blazepose_files_name_the_frame(tmp_path):
 
 def _fraction(positions: np.ndarray, start: Joint, joint: Joint, end: Joint) -> float:
     """Median position of ``joint`` along start -> end, as a fraction of that segment."""
-    segment, offset = positions[:, end] - positions[:, start], positions[:, joint] - positions[:, start]
+    segment = positions[:, end] - positions[:, start]
+    offset = positions[:, joint] - positions[:, start]
     with np.errstate(invalid="ignore", divide="ignore"):
         return float(np.nanmedian(np.sum(segment * offset, -1) / np.sum(segment * segment, -1)))
 

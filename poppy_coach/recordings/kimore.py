@@ -37,10 +37,12 @@ def kimore_siblings(position_path: str | Path) -> tuple[Path, Path]:
 
 def read_kimore(position_path: str | Path, orientation_path: str | Path | None = None,
                 timestamp_path: str | Path | None = None) -> Recording:
+    """A KIMORE triple; the orientation and timestamp files default to the siblings."""
     if orientation_path is None or timestamp_path is None:
         orientation_path, timestamp_path = kimore_siblings(position_path)
-    pos, pos_rows = parse_rows(position_path, read_text(position_path), (_BODY, 2 * _BODY, 3 * _BODY))
-    ori, _ = parse_rows(orientation_path, read_text(orientation_path), (_BODY, 2 * _BODY, 3 * _BODY))
+    bodies = (_BODY, 2 * _BODY, 3 * _BODY)
+    pos, pos_rows = parse_rows(position_path, read_text(position_path), bodies)
+    ori, _ = parse_rows(orientation_path, read_text(orientation_path), bodies)
     # A timestamp row repeats the value once per body in view.
     ticks, _ = parse_rows(timestamp_path, read_text(timestamp_path), (1, 2, 3))
     n = len(pos)
