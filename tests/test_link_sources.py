@@ -62,8 +62,11 @@ def test_open_source_reads_every_recording_format(recording, tmp_path):
     source = open_source([str(p) for p in paths])
     assert not source.live
     assert len(source.recordings) == len(paths)
-    for rec in source.recordings:
-        assert rec.positions.shape[1:] == (N_JOINTS, 3)
+    keraal, native_back, *others = source.recordings
+    assert keraal.meta["format"] == "keraal" and native_back.source == str(native)
+    np.testing.assert_allclose(native_back.positions, keraal.positions, atol=1e-6)
+    formats = [rec.meta["format"] for rec in others]
+    assert formats == ["blazepose"] * BLAZEPOSE.exists() + ["kimore"] * len(kimore)
 
 
 def test_open_source_errors_name_the_source(tmp_path):
