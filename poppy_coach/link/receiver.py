@@ -11,6 +11,7 @@ the consumer thread, ``on_stall`` on the watchdog thread, ``on_host_lost`` and
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import threading
 import time
@@ -60,9 +61,9 @@ class ReceiverStats:
     callback_errors: int = 0
 
     def copy(self) -> "ReceiverStats":
-        return ReceiverStats(self.received, self.delivered, Counter(self.dropped),
-                             Counter(self.malformed), self.lost, self.gaps, self.stalls,
-                             self.host_losses, self.callback_errors)
+        """A snapshot that later counts do not change."""
+        return dataclasses.replace(self, dropped=Counter(self.dropped),
+                                   malformed=Counter(self.malformed))
 
 
 class _DelayFloor:
