@@ -52,7 +52,7 @@ class BenchmarkReport:
 
 
 def _codec_cost(body: Body, repeats: int = 2000) -> tuple[int, float, float]:
-    data = encode(0, 0.0, 0.0, [body])
+    """(frame bytes, median encode us, median decode us) of a one-body frame, hot."""
     enc, dec = [], []
     for i in range(repeats):
         t0 = time.perf_counter()
@@ -88,6 +88,7 @@ def replay_host(path: str | Path, *, rate: float, frame_rate: float, port: int,
 
 def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
                   seconds: float = 20.0) -> BenchmarkReport:
+    """Replay ``recording`` (default: a KERAAL CTK file) at ``rate`` fps for ``seconds``."""
     path = Path(recording) if recording else DEFAULT_RECORDING
     if not path.is_file():
         raise InputError(path, "recording not found (give one with --recording)")
