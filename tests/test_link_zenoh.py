@@ -324,3 +324,20 @@ def test_a_steady_delay_is_accepted_after_a_while(port):
             raw.close()
     assert [f.seq for f in events.frames] == [0, 3, 4]
     assert receiver.stats.dropped == {"too_late": 2}
+
+
+def test_a_new_host_restarts_the_numbering_while_a_frozen_ones_token_lingers():
+    """A frozen host is replaced by a new process before its lease runs out: the new
+    host's frames (from seq 0) are delivered, not dropped as out of order."""
+    from types import SimpleNamespace
+
+    import zenoh
+
+    events = Events()
+    receiver = Receiver(loopback_link(free_tcp_port(), listen=True), events.on_frame)
+    token = "poppy-coach/test/poppy/host/"
+    receiver._on_token(SimpleNamespace(key_expr=token + "old", kind=zenoh.SampleKind.PUT))
+    receiver._handle(encode(500, 0.0, time.time(), [_body(1)]))
+    receiver._on_token(SimpleNamespace(key_expr=token + "new", kind=zenoh.SampleKind.PUT))
+    receiver._handle(encode(0, 0.0, time.time(), [_body(1)]))
+    assert [f.seq for f in events.frames] == [500, 0] and not receiver.stats.dropped

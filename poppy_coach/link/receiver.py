@@ -287,17 +287,23 @@ class Receiver:
         key = str(sample.key_expr)
         with self._hosts_lock:
             had = bool(self._hosts)
+            arrived = sample.kind == zenoh.SampleKind.PUT and key not in self._hosts
             if sample.kind == zenoh.SampleKind.PUT:
                 self._hosts.add(key)
             else:
                 self._hosts.discard(key)
             has = bool(self._hosts)
-        if self._closing.is_set() or had == has:
+        if self._closing.is_set():
+            return
+        if arrived:
+            # A new host process numbers its frames from 0, even while a frozen one's token
+            # still waits for its lease to run out.
+            self._new_stream = True
+            self._last_activity = time.monotonic()  # a stall counts from the host's arrival
+        if had == has:
             return
         if has:
             log.info("receiver: host %s present", key)
-            self._new_stream = True
-            self._last_activity = time.monotonic()  # a stall counts from the host's arrival
             self._call(self._on_host_back)
         else:
             log.warning("receiver: host %s gone", key)
