@@ -179,7 +179,7 @@ def config_path(cli_path: str | os.PathLike | None = None) -> tuple[Path, bool]:
 
 def load_config(cli_path: str | os.PathLike | None = None) -> Config:
     """The effective configuration; raises the ConfigError of the first bad key."""
-    config, errors = _load(cli_path)
+    config, errors = read_config(cli_path)
     if errors:
         raise errors[0]
     return config
@@ -187,10 +187,12 @@ def load_config(cli_path: str | os.PathLike | None = None) -> Config:
 
 def config_errors(cli_path: str | os.PathLike | None = None) -> list[ConfigError]:
     """Every fault of the configuration file, one per bad key (empty when it is valid)."""
-    return _load(cli_path)[1]
+    return read_config(cli_path)[1]
 
 
-def _load(cli_path: str | os.PathLike | None) -> tuple[Config, list[ConfigError]]:
+def read_config(cli_path: str | os.PathLike | None = None
+                ) -> tuple[Config, list[ConfigError]]:
+    """The configuration (faulty keys at their defaults) and every fault, read once."""
     path, explicit = config_path(cli_path)
     if not path.exists():
         if explicit:

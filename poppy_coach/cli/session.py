@@ -31,14 +31,14 @@ def _add_config(commands: argparse._SubParsersAction) -> None:
 
 
 def _run_config(args: argparse.Namespace) -> int:
-    from poppy_coach.config import config_errors, dumps_config, load_config
+    from poppy_coach.config import dumps_config, read_config
 
-    errors = config_errors(args.config)
+    config, errors = read_config(args.config)
     if errors:
         for error in errors:
             print(f"poppy-coach: error: {error}", file=sys.stderr)
         return 2
-    print(dumps_config(load_config(args.config)), end="")
+    print(dumps_config(config), end="")
     return 0
 
 
