@@ -11,7 +11,7 @@ from poppy_coach.analysis.assessment import assess
 from poppy_coach.analysis.features import body_part_factors, pose_manifold, time_pose_manifold
 from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer, PoseDistances, WindowMean
 from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, RepetitionStarted,
-                                       SegmentBoundary, SegmentScored)
+                                       SegmentBoundary, SegmentScored, compare_with_offline)
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.skeleton import BODY_PARTS, Tracking
 from poppy_coach.errors import ModelError, RecordingError
@@ -62,19 +62,11 @@ def ended(events):
 
 @pytest.mark.parametrize("row", ROWS, ids=[r["file"].split("/")[-1] for r in ROWS])
 def test_live_agrees_with_the_offline_assessment(row):
-    model = model_for(row["exercise"])
-    recording = read(row)
-    offline = assess(model, recording)
-    assessor = LiveAssessor(model)
-    events = stream(assessor, recording) + assessor.finish()
-    reps = ended(events)
+    agreement = compare_with_offline(model_for(row["exercise"]), read(row))
+    events, reps = agreement.events, agreement.repetitions
     assert len(reps) == 1, [type(e).__name__ for e in events]
-    live = reps[0]
-    assert abs(live.global_score - offline.global_score) <= 10
-    offline_error = None if offline.error is None or offline.error.label == "unknown" else (
-        offline.error.label, offline.error.body_part)
-    live_error = None if live.error is None else (live.error["label"], live.error["body_part"])
-    assert live_error == offline_error
+    assert abs(reps[0].global_score - agreement.offline.global_score) <= 10
+    assert agreement.live_error == agreement.offline_error
     # The events of a repetition come in order, with scored segments inside it (a fidget
     # after the end may start a repetition that is then abandoned, unscored).
     kinds = [type(e).__name__ for e in events]

@@ -1,4 +1,4 @@
-"""Commands of the live assessor: kimore-study, live-benchmark."""
+"""Commands of the live assessor: kimore-study, live-benchmark, live-agreement."""
 
 from __future__ import annotations
 
@@ -46,6 +46,19 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--rate", type=float, default=30.0, help="zenoh replay rate, frames/s")
     p.add_argument("--seconds", type=float, default=20.0, help="zenoh run length")
     p.set_defaults(run=_live_benchmark)
+
+    p = commands.add_parser(
+        "live-agreement", help="live against offline assessment of every indexed recording",
+        description="Stream every recording of the index through the live assessor and print "
+                    "its global score and error beside the offline assessment's, same model "
+                    "(models/<EXERCISE>.npz), with the largest and median differences.")
+    p.add_argument("--index", type=Path, default=KERAAL_INDEX,
+                   help="index CSV with file and exercise columns (default: %(default)s)")
+    p.add_argument("--models-dir", type=Path, default=MODELS_DIR,
+                   help="folder of the exercise models (default: %(default)s)")
+    p.add_argument("--positions-only", action="store_true",
+                   help="derive orientations from positions first, as for a webcam source")
+    p.set_defaults(run=_live_agreement)
 
 
 def _rows(path: Path, columns: tuple[str, ...]) -> list[dict]:
@@ -118,4 +131,40 @@ def _live_benchmark(args: argparse.Namespace) -> int:
     if args.zenoh:
         for line in end_to_end(model, paths[0], args.rate, args.seconds).lines():
             print("  " + line)
+    return 0
+
+
+def _live_agreement(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    import numpy as np
+
+    from poppy_coach.analysis.live import compare_with_offline
+    from poppy_coach.analysis.model import ExerciseModel
+    from poppy_coach.analysis.orientation import derive_orientations
+    from poppy_coach.recordings import read_recording
+
+    models: dict[str, ExerciseModel] = {}
+    differences, same_error = [], 0
+    print(f"{'recording':28s} {'offline':>7s} {'live':>6s} {'diff':>6s}  offline error / live error")
+    for row in _rows(args.index, ("file", "exercise")):
+        exercise = row["exercise"]
+        if exercise not in models:
+            models[exercise] = ExerciseModel.load(args.models_dir / f"{exercise}.npz", exercise)
+        recording = read_recording(args.index.parent / row["file"])
+        if args.positions_only:
+            recording = dataclasses.replace(recording, orientations_derived=True,
+                                            orientations=derive_orientations(recording.positions))
+        agreement = compare_with_offline(models[exercise], recording, args.positions_only)
+        reps = agreement.repetitions
+        live = reps[0].global_score if reps else float("nan")
+        diff = live - agreement.offline.global_score
+        differences.append(abs(diff))
+        same_error += agreement.offline_error == agreement.live_error
+        print(f"{Path(row['file']).name:28s} {agreement.offline.global_score:7.1f} {live:6.1f} "
+              f"{diff:+6.1f}  {agreement.offline_error} / {agreement.live_error}"
+              f"{'' if len(reps) == 1 else f'  ({len(reps)} repetitions found)'}")
+    d = np.array(differences)
+    print(f"{len(d)} recordings: |live - offline| largest {np.nanmax(d):.1f}, median "
+          f"{np.nanmedian(d):.1f} points; same error {same_error}/{len(d)}")
     return 0
