@@ -66,6 +66,9 @@ class RobotConfig:
                                    '"hold" = keep the last posture', choices=("rest", "hold"))
     rest_posture: dict[str, float] = _key({}, "rest posture, motor name -> angle in degrees "
                                               "(empty = the robot module's default)")
+    teach_idle_stop: float = _key(10.0, "teach mode: seconds without motion that end the "
+                                        "recording (a second press ends it at once)",
+                                  minimum=1.0, maximum=600.0)
 
 
 @dataclass(frozen=True)

@@ -482,6 +482,20 @@ def test_any_stop_during_a_session_stops_the_motion_and_closes_the_records(stop)
                                    "session_summary"]
 
 
+def test_a_robot_and_a_voice_failing_at_the_end_still_leave_the_session_recorded():
+    rig = Rig()
+    rig.to_watching()
+    rig.repetition(90.0)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("bus lost")
+
+    rig.robot.stop = rig.voice.say_phrase = broken
+    rig.coach.handle(Remote("stop"))
+    assert rig.coach.state is State.IDLE
+    assert rig.records_of("session_end")[0]["repetitions"] == 1 and rig.log.closed
+
+
 def test_a_late_demo_done_of_a_stopped_demonstration_is_ignored():
     rig = Rig()
     rig.coach.handle(Press("short"))

@@ -552,19 +552,24 @@ class Coach:
         abrupt = reason in _ABRUPT_ENDS
         if self.state is State.DEMONSTRATING or abrupt:
             self._demo_id += 1  # a late DemoDone of the stopped demonstration is ignored
-            self.robot.stop()
+            self._guarded("stopping the robot", self.robot.stop)
         else:
-            self.robot.rest()
+            self._guarded("sending the robot to rest", self.robot.rest)
         if self._progress is not None:
             self._done.append(self._progress)
             self._progress = None
         scores = [s for p in self._done for s in p.scores]
-        if abrupt:
-            self.voice.cancel()  # what was still to be said no longer applies
-        if reason != "completed":
-            self.voice.say_phrase(f"session_{reason}")
-        self.voice.say_phrase("session_summary", count=len(scores), score=round(_mean(scores)),
-                              minutes=max(1, round((self.clock() - self._started) / 60)))
+        minutes = max(1, round((self.clock() - self._started) / 60))
+
+        def speak() -> None:
+            if abrupt:
+                self.voice.cancel()  # what was still to be said no longer applies
+            if reason != "completed":
+                self.voice.say_phrase(f"session_{reason}")
+            self.voice.say_phrase("session_summary", count=len(scores),
+                                  score=round(_mean(scores)), minutes=minutes)
+
+        self._guarded("speaking the end of the session", speak)
         summary = {
             "reason": reason, "detail": detail, "repetitions": len(scores),
             "mean_score": _mean(scores),
@@ -582,6 +587,13 @@ class Coach:
         self._set(State.IDLE, reason=reason)
 
     # -- helpers --------------------------------------------------------------------------
+
+    def _guarded(self, what: str, action: Callable[[], object]) -> None:
+        """Run ``action``; a failure is logged, so that the session's end is still recorded."""
+        try:
+            action()
+        except Exception:
+            log.exception("%s failed while ending the session", what)
 
     def _set(self, state: State, **fields: object) -> None:
         self.state = state

@@ -23,13 +23,15 @@ log = logging.getLogger(__name__)
 class CoachRobot:
     def __init__(self, robot: Robot, motions_dir: str | Path = MOTIONS_DIR, *,
                  speed: float = 1.0, after: str = "rest", approach_speed: float | None = None,
-                 teach_parts: Sequence[str] = ("both_arms",)):
+                 teach_parts: Sequence[str] = ("both_arms",), teach_idle_stop: float = 10.0):
         self.robot = robot
         self.motions_dir = Path(motions_dir)
         self.speed = speed
         self.player = ExercisePlayer(robot, self.motions_dir, after=after,
                                      approach_speed=approach_speed)
         self.teach_parts = tuple(teach_parts)
+        # A therapist pauses while shaping a move: only a long stillness ends the recording.
+        self.teach_idle_stop = teach_idle_stop
         self._teacher: Teacher | None = None
 
     def demonstrate(self, exercise: str, on_cue: Callable[[str], None],
@@ -77,7 +79,8 @@ class CoachRobot:
 
     def teach_start(self) -> None:
         try:
-            self._teacher = Teacher(self.robot, self.teach_parts).start()
+            self._teacher = Teacher(self.robot, self.teach_parts,
+                                    idle_stop=self.teach_idle_stop).start()
         except Exception as e:
             log.error("cannot start teaching: %s", e)
             self._teacher = None

@@ -89,7 +89,8 @@ class CoachService:
         approach = self.robot.approach_speed * (max(1.0, cfg.robot.speed)
                                                 if self.robot.simulated else 1.0)
         coach_robot = CoachRobot(self.robot, speed=cfg.robot.speed, after=cfg.robot.after_play,
-                                 approach_speed=approach)
+                                 approach_speed=approach,
+                                 teach_idle_stop=cfg.robot.teach_idle_stop)
         self.runner.coach = Coach(coach_robot, self.voice, assessor_for, records,
                                   self.settings, publisher=self.publisher,
                                   post=self.runner.post, on_state=self.notifier.status)
