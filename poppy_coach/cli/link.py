@@ -88,7 +88,7 @@ def _run_host(args: argparse.Namespace) -> int:
     finally:
         session.close()
     print(f"host: {stats.published} frames published, {stats.rejected} rejected, "
-          f"{stats.late} late")
+          f"{stats.late} late")  # the command's result, on stdout (the log is on stderr)
     return 0
 
 

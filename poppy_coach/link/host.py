@@ -74,8 +74,8 @@ class Host:
             token.undeclare()
             publisher.undeclare()
             self.source.close()
-        log.info("host: stopped after %d frames (%d rejected)", self.stats.published,
-                 self.stats.rejected)
+        log.info("host: stopped after %d frames (%d rejected, %d late)", self.stats.published,
+                 self.stats.rejected, self.stats.late)
         return self.stats
 
     def stop(self) -> None:
