@@ -61,27 +61,32 @@ def register(commands: argparse._SubParsersAction) -> None:
 # -- inputs -------------------------------------------------------------------------------
 
 
-def read_index(path: Path) -> list[dict]:
-    """Rows of an index CSV, each with its file resolved against the CSV's folder."""
+def read_csv(path: Path, columns: tuple[str, ...]) -> list[dict]:
+    """Rows of a CSV file with a header holding at least ``columns``."""
     try:
         with open(path, newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
-            missing = [c for c in _INDEX_COLUMNS if c not in (reader.fieldnames or [])]
+            missing = [c for c in columns if c not in (reader.fieldnames or [])]
             if missing:
                 raise InputError(path, f"missing column(s) {', '.join(missing)}", where="row 1")
-            rows = []
-            for number, row in enumerate(reader, start=2):
-                if row["label"] not in ("correct", "error"):
-                    raise InputError(path, f"label {row['label']!r} is not correct or error",
-                                     where=f"row {number}")
-                if row["label"] == "error" and not (row["error"] and row["body_part"]):
-                    raise InputError(path, "an error row needs error and body_part",
-                                     where=f"row {number}")
-                rows.append(dict(row, file=path.parent / row["file"]))
+            return list(reader)
     except FileNotFoundError:
         raise InputError(path, "no such file") from None
     except UnicodeDecodeError:
         raise InputError(path, "not a UTF-8 text file") from None
+
+
+def read_index(path: Path) -> list[dict]:
+    """Rows of an index CSV, each with its file resolved against the CSV's folder."""
+    rows = []
+    for number, row in enumerate(read_csv(path, _INDEX_COLUMNS), start=2):
+        if row["label"] not in ("correct", "error"):
+            raise InputError(path, f"label {row['label']!r} is not correct or error",
+                             where=f"row {number}")
+        if row["label"] == "error" and not (row["error"] and row["body_part"]):
+            raise InputError(path, "an error row needs error and body_part",
+                             where=f"row {number}")
+        rows.append(dict(row, file=path.parent / row["file"]))
     return rows
 
 

@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import math
 from pathlib import Path
 
+from poppy_coach.cli.analysis import read_csv
 from poppy_coach.errors import InputError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
 
@@ -61,24 +61,12 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_live_agreement)
 
 
-def _rows(path: Path, columns: tuple[str, ...]) -> list[dict]:
-    try:
-        with open(path, newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            missing = [c for c in columns if c not in (reader.fieldnames or [])]
-            if missing:
-                raise InputError(path, f"missing column(s) {', '.join(missing)}", where="row 1")
-            return list(reader)
-    except FileNotFoundError:
-        raise InputError(path, "no such file") from None
-
-
 def _kimore_study(args: argparse.Namespace) -> int:
     from poppy_coach.analysis.kimore_study import study_exercise
     from poppy_coach.recordings import read_recording
 
-    index = _rows(args.data / "index.csv", ("subject", "group", "exercise", "position"))
-    scores = {r["subject"]: r for r in _rows(args.data / "scores.csv", ("subject",))}
+    index = read_csv(args.data / "index.csv", ("subject", "group", "exercise", "position"))
+    scores = {r["subject"]: r for r in read_csv(args.data / "scores.csv", ("subject",))}
     exercises = args.exercise or sorted({r["exercise"] for r in index})
     out = {}
     print(f"{'exercise':8s} {'experts':>7s} {'subjects':>8s}  {'offline rho (p)':>16s}  "
@@ -119,7 +107,7 @@ def _live_benchmark(args: argparse.Namespace) -> int:
     from poppy_coach.recordings import read_recording
 
     model = ExerciseModel.load(args.model)
-    rows = [r for r in _rows(args.index, ("file", "exercise")) if r["exercise"] == model.exercise]
+    rows = [r for r in read_csv(args.index, ("file", "exercise")) if r["exercise"] == model.exercise]
     if not rows:
         raise InputError(args.index, f"no recording of exercise {model.exercise!r}")
     paths = [args.index.parent / r["file"] for r in rows]
@@ -147,7 +135,7 @@ def _live_agreement(args: argparse.Namespace) -> int:
     models: dict[str, ExerciseModel] = {}
     differences, same_error = [], 0
     print(f"{'recording':28s} {'offline':>7s} {'live':>6s} {'diff':>6s}  offline error / live error")
-    for row in _rows(args.index, ("file", "exercise")):
+    for row in read_csv(args.index, ("file", "exercise")):
         exercise = row["exercise"]
         if exercise not in models:
             models[exercise] = ExerciseModel.load(args.models_dir / f"{exercise}.npz", exercise)
