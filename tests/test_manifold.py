@@ -73,7 +73,6 @@ def test_dist_symmetric_and_norm_of_log(xr, yr):
     x, y = _point(xr), _point(yr)
     assert M.dist(x, y) == pytest.approx(M.dist(y, x), abs=1e-10)
     assert M.dist(x, y) == pytest.approx(np.linalg.norm(M.log(x, y)), abs=1e-12)
-    assert M.dist(x, y) == pytest.approx(np.sqrt(np.sum(M.factor_dists(x, y) ** 2)), abs=1e-12)
 
 
 def test_log_is_accurate_near_identity():

@@ -318,11 +318,6 @@ class ProductManifold:
         """Geodesic distance (...,): norm of Log_y(x); symmetric."""
         return np.linalg.norm(self.log(x, y), axis=-1)
 
-    def factor_dists(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """Per-factor geodesic distances (..., n_factors)."""
-        v2 = self.log(x, y) ** 2
-        return np.sqrt(np.stack([v2[..., s].sum(-1) for s in self.tangent_slices], axis=-1))
-
     def transport(self, v: np.ndarray, from_base: np.ndarray, to_base: np.ndarray) -> np.ndarray:
         """Parallel transport of v (..., tangent) at from_base along the minimising geodesic
         to to_base; an isometry, identity on Euclidean factors."""
