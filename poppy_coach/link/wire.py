@@ -15,6 +15,7 @@ struct + numpy decode it without copies, and every field can be checked with a c
 
 from __future__ import annotations
 
+import math
 import struct
 from dataclasses import dataclass, field
 from typing import Sequence
@@ -30,6 +31,9 @@ JOINT_SET_KINECT_V2 = 1
 MAX_BODIES = 6  # Kinect v2 and Azure Kinect track at most 6 people
 MAX_COORDINATE = 100.0  # metres: far beyond any sensor's range, catches garbage values
 QUATERNION_NORM_TOLERANCE = 1e-3  # float32 keeps unit norms to ~1e-7
+# Compared with every frame's states: numpy comparing with an IntEnum member looks up
+# array attributes on the enum class, 5 us a frame; a plain int costs nothing.
+_MAX_TRACKING_STATE = int(Tracking.TRACKED)
 
 _HEADER = struct.Struct("<4sBBBBQdd")
 HEADER_SIZE = _HEADER.size  # 32
@@ -106,7 +110,7 @@ def encode(seq: int, capture_time: float, send_time: float, bodies: Sequence[Bod
     """The bytes of one frame. Raises FrameError for anything ``decode`` would reject."""
     if len(bodies) > MAX_BODIES:
         raise FrameError("body_count", f"{len(bodies)} bodies, at most {MAX_BODIES}", seq=seq)
-    if not (np.isfinite(capture_time) and np.isfinite(send_time)):
+    if not (math.isfinite(capture_time) and math.isfinite(send_time)):
         raise FrameError("not_finite", "capture or send time not finite", seq=seq)
     records = np.zeros(len(bodies), dtype=BODY_DTYPE)
     if bodies:
@@ -149,7 +153,7 @@ def decode(data: bytes | bytearray | memoryview, source: str | None = "frame") -
     if n != expected:
         raise FrameError("length", f"{n} bytes, {expected} expected for {n_bodies} bodies",
                          source=source, seq=seq)
-    if not (np.isfinite(capture) and np.isfinite(send)):
+    if not (math.isfinite(capture) and math.isfinite(send)):
         raise FrameError("not_finite", "capture or send time not finite", source=source, seq=seq)
     records = np.frombuffer(data, dtype=BODY_DTYPE, count=n_bodies, offset=HEADER_SIZE)
     _check_bodies(records, seq, source)
@@ -183,7 +187,7 @@ def _check_bodies(records: np.ndarray, seq: int, source: str | None = "frame") -
             raise FrameError("range", f"position beyond {MAX_COORDINATE:g} m",
                              source=source, seq=seq)
         raise FrameError("quaternion", "quaternion neither unit nor zero", source=source, seq=seq)
-    if records["tracking"].max() > Tracking.TRACKED:
+    if records["tracking"].max() > _MAX_TRACKING_STATE:
         raise FrameError("tracking", "unknown tracking state", source=source, seq=seq)
     if len(records) > 1 and len(set(records["id"].tolist())) != len(records):
         raise FrameError("body_id", "the same body id twice", source=source, seq=seq)
