@@ -1,6 +1,7 @@
 """The link between the Kinect host and the robot: wire format, zenoh session, host, receiver.
 
-Only ``wire`` is imported here; the zenoh-based modules import zenoh (the ``link`` extra).
+Only ``wire`` is imported here; ``keys`` needs no zenoh either (the button, the results
+publisher and the configuration use it); the other modules import zenoh (the ``link`` extra).
 """
 
 from poppy_coach.link.wire import Body, FrameError, SkeletonFrame, WireFrame, decode, encode
