@@ -9,9 +9,11 @@ import subprocess
 import sys
 import threading
 import time
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import zenoh
 
 from poppy_coach.analysis.skeleton import N_JOINTS, Tracking
 from poppy_coach.errors import InputError
@@ -329,10 +331,6 @@ def test_a_steady_delay_is_accepted_after_a_while(port):
 def test_a_new_host_restarts_the_numbering_while_a_frozen_ones_token_lingers():
     """A frozen host is replaced by a new process before its lease runs out: the new
     host's frames (from seq 0) are delivered, not dropped as out of order."""
-    from types import SimpleNamespace
-
-    import zenoh
-
     events = Events()
     receiver = Receiver(loopback_link(free_tcp_port(), listen=True), events.on_frame)
     token = "poppy-coach/test/poppy/host/"
