@@ -5,8 +5,9 @@ The recording is trimmed by start detection, aligned to the ideal movement by op
 scored on the pairs (frame, ideal step) of the alignment (log-likelihood under the GMM,
 calibrated to percent; ideal steps never reached score 0: ``model.Calibration``). Segments
 are the key-frame segments of the ideal movement (both strategies), mapped onto the
-recording's frames through the alignment, each scored on its own pairs and steps; a segment the execution never reached scores 0 on an empty frame range at the
-recording's end. ``to_json`` gives the schema documented in docs/analysis.md.
+recording's frames through the alignment, each scored on its own pairs and steps; a
+segment the execution never reached scores 0 on an empty frame range at the recording's end. ``to_json`` gives the schema
+documented in docs/analysis.md.
 """
 
 from __future__ import annotations
@@ -85,8 +86,8 @@ def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
     out = []
     for strategy in STRATEGIES:
         for seg in model.segments[strategy]:
-            frames = np.unique(i[(j >= seg.start) & (j < seg.end)])
             inside = (j >= seg.start) & (j < seg.end)
+            frames = np.unique(i[inside])
             missing = seg.end - max(seg.start, scored.reached)
             score = calibration.percent("global", pairs[inside], max(missing, 0))
             first, last = ((int(frames[0]) + scored.start, int(frames[-1]) + 1 + scored.start)
@@ -96,14 +97,18 @@ def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
 
 
 def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
-                    advice: AdviceBook, language: str) -> ErrorReport | None:
+                    advice: AdviceBook, language: str,
+                    global_score: float | None = None) -> ErrorReport | None:
     """The classifier's verdict: None when it sees a correct execution, when the execution
     scores as well as the worst held-out expert demo (``calibration.pass_score``: no advice
     for an expert-like execution), when the model has no classifier, or when the recording
-    was scored on positions only (derived orientations)."""
+    was scored on positions only (derived orientations). ``global_score``: the caller's
+    ``model.percent(scored)["global"]``, if it has it already."""
     if model.classifier is None or scored.positions_only:
         return None  # the classifier reads orientations too: none for derived ones
-    if model.percent(scored)["global"] >= model.calibration_for(scored).pass_score:
+    if global_score is None:
+        global_score = model.percent(scored)["global"]
+    if global_score >= model.calibration_for(scored).pass_score:
         return None
     prediction = model.classifier.predict(model.deviation_features(poses, scored))
     if prediction.label == CORRECT:
@@ -120,7 +125,8 @@ def assess(model: ExerciseModel, recording: Recording, language: str = "en",
     """Assess one recording; ``advice`` defaults to the package's dictionary."""
     poses, scored = model.score(recording)
     percent = model.percent(scored)
-    error = recognise_error(model, poses, scored, advice or default_advice(), language)
+    error = recognise_error(model, poses, scored, advice or default_advice(), language,
+                            percent["global"])
     return Assessment(recording.source, model.exercise, percent["global"],
                       {p: percent[p] for p in BODY_PART_NAMES}, segment_scores(model, scored),
                       error, scored.start, recording.n_frames)
