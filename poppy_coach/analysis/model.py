@@ -21,8 +21,8 @@ joints). The scoring unit is the pair (frame, ideal step) of the alignment path,
 frame: a frame stretched over a long part of the ideal movement counts for each of its
 steps, a run of extra frames piled on one step for each frame, and each ideal step never
 reached counts as one pair scoring 0 %; so a recording's percent is the share of the whole
-ideal movement done as well as the experts (``Calibration.percent``). The per-frame functions (``frame_log_likelihood``,
-``deviation``) take one frame as well as a sequence.
+ideal movement done as well as the experts (``Calibration.percent``). The per-frame functions
+(``frame_log_likelihood``, ``deviation``) take one frame as well as a sequence.
 
 File: one ``.npz`` per exercise (``save``/``load``), no pickle: numeric arrays plus a
 ``metadata`` array holding UTF-8 JSON (format name, version, exercise, labels, shapes).
@@ -525,6 +525,7 @@ class ExerciseModel:
         times = get("ideal_times", (n_steps,))
         means = get("ideal_means", (n_steps, POSE_DIM))
         covs = get("ideal_covariances", (n_steps, tangent, tangent))
+
         def calibration(prefix: str, pass_key: str) -> Calibration:
             n_demos = arrays.get(f"{prefix}_loo", np.zeros((0, 0))).shape[0]
             n_pairs = arrays.get(f"{prefix}_pairs", np.zeros((0, 0))).shape[0]
