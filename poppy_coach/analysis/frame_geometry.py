@@ -243,18 +243,17 @@ class FrameScorer:
             const = (-0.5 * len(tan) * _LOG_2PI + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
                      + self._log_weights)
             self._parts.append((name, tan, prec, const))
+        # Log at the means: conj(mu_k) * x = x @ L(conj mu_k), one fixed matrix per k.
+        left = _BlockProduct(len(self._log.layout.q_amb), "left")
+        self._left_conj_means = [left.set(b).copy() for b in self._log._conj_bases]
 
     def batch(self, points: np.ndarray) -> np.ndarray:
         """(L, ambient) points -> (L, n_subsets) log-likelihoods, subsets in given order."""
         lay = self._log.layout
         points = np.asarray(points, dtype=float)
-        k = self._log.n
-        # Log of every point at each mean: conj(mu_k) * x = L(conj mu_k) x, one matrix per k.
-        left = _BlockProduct(len(lay.q_amb), "left")
         q = points[:, lay.q_amb.ravel()]
-        v = np.empty((k, len(points), lay.tangent_dim))
-        for c in range(k):
-            matrix = left.set(self._log._conj_bases[c])
+        v = np.empty((self._log.n, len(points), lay.tangent_dim))
+        for c, matrix in enumerate(self._left_conj_means):
             r = (q @ matrix).reshape(len(points), -1, 4)
             v[c][:, lay.q_tan] = _s3_log_of_products(r)
             v[c][:, lay.e_tan] = points[:, lay.e_amb] - self._log._eu[c]
