@@ -23,7 +23,7 @@ from functools import lru_cache
 import numpy as np
 
 from poppy_coach.analysis import quaternion
-from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3, qmul
+from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
 from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, UPPER_BODY, Joint, Recording
 
 FEATURE_JOINTS: tuple[Joint, ...] = UPPER_BODY
@@ -63,8 +63,13 @@ def face_sensor(positions: np.ndarray, orientations: np.ndarray, yaw: float
     """Positions (..., 3) and quaternions (..., 4) turned by ``yaw`` about the vertical."""
     c, s = np.cos(yaw), np.sin(yaw)
     rotation = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    turn = np.array([np.cos(yaw / 2), 0.0, np.sin(yaw / 2), 0.0])
-    return positions @ rotation.T, qmul(turn, orientations)
+    # turn * q for the turn (cos h, 0, sin h, 0): its left-multiplication matrix written out
+    # (as manifold.qmul builds it, signed zeros included, so the result is the same to the
+    # bit), because building it generically costs the live path ~40 us per frame.
+    ch, sh = np.cos(yaw / 2), np.sin(yaw / 2)
+    turn = np.array([[ch, -0.0, -sh, -0.0], [0.0, ch, -0.0, sh], [sh, 0.0, ch, -0.0],
+                     [0.0, -sh, 0.0, ch]])
+    return positions @ rotation.T, np.einsum("...ij,...j->...i", turn, orientations)
 
 
 def pose_features(positions: np.ndarray, orientations: np.ndarray,
