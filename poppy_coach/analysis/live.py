@@ -462,11 +462,9 @@ class LiveAssessor:
             return []
         rows = self._rows(first, last)
         self._score_online(last)
-        score = self._level_percent(rows, 0)
-        result = {"index": self._segment, "kind": self.segments[self._segment].kind,
-                  "start": float(self._times[first % self._ring]),
-                  "end": float(self._times[last % self._ring]), "score": score}
-        return [SegmentScored(t, self._segment, result["start"], result["end"], score)]
+        return [SegmentScored(t, self._segment, float(self._times[first % self._ring]),
+                              float(self._times[last % self._ring]),
+                              self._level_percent(rows, 0))]
 
     def _final_alignment(self, rows: np.ndarray) -> Scored:
         """The repetition's frames aligned to the ideal movement with both ends known, by
