@@ -67,6 +67,15 @@ def test_open_source_reads_every_recording_format(recording, tmp_path):
     np.testing.assert_allclose(native_back.positions, keraal.positions, atol=1e-6)
     formats = [rec.meta["format"] for rec in others]
     assert formats == ["blazepose"] * BLAZEPOSE.exists() + ["kimore"] * len(kimore)
+    # a replayed body says whether its recording's orientations were derived
+    for rec, capture in zip(source.recordings, _first_captures(source)):
+        assert capture.bodies[0].orientations_derived == rec.orientations_derived
+
+
+def _first_captures(source: RecordingSource) -> list:
+    """The first capture of each recording of a replay."""
+    starts = set(np.cumsum([0] + [r.n_frames for r in source.recordings[:-1]]).tolist())
+    return [c for i, c in enumerate(source.captures()) if i in starts]
 
 
 def test_open_source_errors_name_the_source(tmp_path):
@@ -100,6 +109,7 @@ def test_kinect2_bodies_pass_through(recording):
         np.testing.assert_array_equal(body.positions, recording.positions[t])
         np.testing.assert_array_equal(body.orientations, recording.orientations[t])
         np.testing.assert_array_equal(body.tracking, recording.tracking[t])
+        assert not body.orientations_derived  # the sensor's own quaternions
 
 
 def test_azure_joints_map_to_kinect_joints(recording):
@@ -113,6 +123,7 @@ def test_azure_joints_map_to_kinect_joints(recording):
         joints[azure_index, 7] = 2
     joints[AZURE_FOR_KINECT[Joint.WristLeft], 7] = 0
     body = azure_body(4, joints)
+    assert body.orientations_derived
     np.testing.assert_allclose(body.positions, recording.positions[t], atol=1e-9)
     assert body.tracking[Joint.WristLeft] == 0 and body.tracking[Joint.WristRight] == 2
     err = bone_axis_error_degrees(body.positions[None], body.orientations[None])
@@ -135,6 +146,7 @@ def test_webcam_mapping_on_blazepose_output():
     visibility = np.full(len(LANDMARKS), 0.9)
     visibility[LANDMARKS.index("left_wrist")] = 0.1
     body = webcam_body(1, world, visibility)
+    assert body.orientations_derived
     assert body.positions[Joint.SpineBase] == pytest.approx([0, 0, 3.0])
     assert body.positions[Joint.Head, 1] > body.positions[Joint.SpineShoulder, 1]  # y up
     assert body.positions[Joint.ShoulderLeft, 0] < body.positions[Joint.ShoulderRight, 0]

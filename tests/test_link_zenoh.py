@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import queue
 import signal
@@ -266,7 +267,10 @@ def test_host_liveliness_exit_freeze_and_return(recording, port):
     assert not stats.dropped.get("out_of_order")  # the resumed stream continues in order
 
 
-def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path):
+@pytest.mark.parametrize("derived", [False, True])
+def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path, derived):
+    """Also whether the host's orientations were measured or derived (a webcam's)."""
+    recording = dataclasses.replace(recording, orientations_derived=derived)
     out = tmp_path / "demo.jsonl"
     result = {}
     recorder = threading.Thread(
@@ -283,6 +287,7 @@ def test_record_saves_the_stream_in_the_native_format(recording, port, tmp_path)
     np.testing.assert_allclose(saved.positions, recording.positions, atol=1e-6)
     np.testing.assert_allclose(saved.orientations, recording.orientations, atol=1e-6)
     np.testing.assert_array_equal(saved.tracking, recording.tracking)
+    assert saved.orientations_derived == derived
 
 
 def test_record_that_cannot_write_stops_with_an_error_naming_the_file(recording, port,

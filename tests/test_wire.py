@@ -174,3 +174,14 @@ def test_round_trip_of_any_valid_frame(seq, capture_time, send_time, bodies):
         np.testing.assert_array_equal(got.positions, sent.positions.astype(np.float32))
         np.testing.assert_array_equal(got.orientations, sent.orientations.astype(np.float32))
         np.testing.assert_array_equal(got.tracking, sent.tracking)
+
+
+def test_the_derived_orientations_flag_travels_with_each_body():
+    rng = np.random.default_rng(3)
+    measured, derived = _synthetic_body(1, rng), _synthetic_body(2, rng)
+    derived = Body(2, derived.positions, derived.orientations, derived.tracking, True)
+    data = encode(0, 0.0, 0.0, [measured, derived])
+    assert [b.orientations_derived for b in decode(data).bodies] == [False, True]
+    flags = wire.HEADER_SIZE + wire.BODY_SIZE + wire.BODY_DTYPE.fields["flags"][1]
+    assert data[flags] == wire.FLAG_ORIENTATIONS_DERIVED
+    assert not decode(encode(0, 0.0, 0.0, [measured])).bodies[0].orientations_derived

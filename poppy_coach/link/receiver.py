@@ -257,7 +257,8 @@ class Receiver:
         stats.delivered += 1
         self._call(self._on_frame, SkeletonFrame(frame.seq, frame.capture_time, frame.send_time,
                                                  now, body.id, body.positions,
-                                                 body.orientations, body.tracking))
+                                                 body.orientations, body.tracking,
+                                                 body.orientations_derived))
 
     def _follow(self, frame: WireFrame) -> Body | None:
         now = self._last_activity

@@ -115,7 +115,8 @@ class _Writer(threading.Thread):
             while (frame := self.pending.get()) is not None:
                 if writer is None:
                     writer = RecordingWriter(self.out, source=self.source,
-                                             meta={"body_id": frame.body_id})
+                                             meta={"body_id": frame.body_id},
+                                             orientations_derived=frame.orientations_derived)
                     t0 = frame.capture_time
                 t = frame.capture_time - t0
                 if last is not None and t <= last:

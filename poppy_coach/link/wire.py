@@ -7,7 +7,11 @@ bodies as one numpy structured array over the received bytes (no copy):
     header  magic b"PCSK" | version u8 | joint_set u8 | n_joints u8 | n_bodies u8
             | seq u64 | capture_time f64 | send_time f64
     body    id u64 | positions f32 (25, 3) | orientations f32 (25, 4) w,x,y,z
-            | tracking u8 (25,) | 3 zero bytes (keeps records 8-byte aligned)
+            | tracking u8 (25,) | flags u8 | 2 zero bytes (keeps records 8-byte aligned)
+
+``flags`` bit 0: the orientations were derived from the positions (a sensor without joint
+orientations); the other bits stay zero and are ignored. The byte was padding at first:
+frames without the flag are byte for byte what they were.
 
 Hand-written rather than a serialisation library: the layout is fixed, a few lines of
 struct + numpy decode it without copies, and every field can be checked with a clear reason.
@@ -39,8 +43,9 @@ _HEADER = struct.Struct("<4sBBBBQdd")
 HEADER_SIZE = _HEADER.size  # 32
 BODY_DTYPE = np.dtype([("id", "<u8"), ("positions", "<f4", (N_JOINTS, 3)),
                        ("orientations", "<f4", (N_JOINTS, 4)), ("tracking", "u1", (N_JOINTS,)),
-                       ("pad", "V3")])
+                       ("flags", "u1"), ("pad", "V2")])
 BODY_SIZE = BODY_DTYPE.itemsize  # 736
+FLAG_ORIENTATIONS_DERIVED = 1
 _SEND_TIME = struct.Struct("<d")
 SEND_TIME_OFFSET = 24
 
@@ -63,13 +68,15 @@ class Body:
 
     positions (25, 3) metres, orientations (25, 4) unit quaternions w,x,y,z (zero where the
     sensor gives none), tracking (25,) uint8 ``Tracking`` states. Decoded bodies hold
-    read-only float32 views of the received bytes.
+    read-only float32 views of the received bytes. ``orientations_derived``: computed from
+    the positions, not measured (the analysis then scores on positions only).
     """
 
     id: int
     positions: np.ndarray
     orientations: np.ndarray
     tracking: np.ndarray
+    orientations_derived: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -79,7 +86,8 @@ class SkeletonFrame:
     seq, capture_time (source clock, s) and send_time (host's UNIX clock, s) come from the
     wire; receive_time is the receiver's UNIX clock when the frame was taken off the ring.
     positions (25, 3) m, orientations (25, 4) w,x,y,z, tracking (25,): read-only float32 /
-    uint8 views of the received bytes (copy them to keep or modify).
+    uint8 views of the received bytes (copy them to keep or modify). orientations_derived
+    as the host's Body says.
     """
 
     seq: int
@@ -90,6 +98,7 @@ class SkeletonFrame:
     positions: np.ndarray
     orientations: np.ndarray
     tracking: np.ndarray
+    orientations_derived: bool = False
 
 
 @dataclass(frozen=True, eq=False)
@@ -119,6 +128,8 @@ def encode(seq: int, capture_time: float, send_time: float, bodies: Sequence[Bod
             records["positions"] = [body.positions for body in bodies]
             records["orientations"] = [body.orientations for body in bodies]
         records["tracking"] = [body.tracking for body in bodies]
+        records["flags"] = [FLAG_ORIENTATIONS_DERIVED if body.orientations_derived else 0
+                            for body in bodies]
     _check_bodies(records, seq)
     return _HEADER.pack(MAGIC, VERSION, JOINT_SET_KINECT_V2, N_JOINTS, len(bodies), seq,
                         capture_time, send_time) + records.tobytes()
@@ -157,7 +168,8 @@ def decode(data: bytes | bytearray | memoryview, source: str | None = "frame") -
         raise FrameError("not_finite", "capture or send time not finite", source=source, seq=seq)
     records = np.frombuffer(data, dtype=BODY_DTYPE, count=n_bodies, offset=HEADER_SIZE)
     _check_bodies(records, seq, source)
-    bodies = tuple(Body(int(r["id"]), r["positions"], r["orientations"], r["tracking"])
+    bodies = tuple(Body(int(r["id"]), r["positions"], r["orientations"], r["tracking"],
+                        bool(int(r["flags"]) & FLAG_ORIENTATIONS_DERIVED))
                    for r in records)
     return WireFrame(seq, capture, send, bodies)
 
@@ -177,8 +189,8 @@ def _check_bodies(records: np.ndarray, seq: int, source: str | None = "frame") -
     p, q = records["positions"], records["orientations"]
     with np.errstate(over="ignore", invalid="ignore"):
         squared = np.einsum("...i,...i->...", q, q, dtype=np.float64)
-        good = ((np.abs(p) <= MAX_COORDINATE).all()
-                and ((squared == 0) | (np.abs(squared - 1.0) < 2 * QUATERNION_NORM_TOLERANCE)).all())
+        unit_or_zero = (squared == 0) | (np.abs(squared - 1.0) < 2 * QUATERNION_NORM_TOLERANCE)
+        good = (np.abs(p) <= MAX_COORDINATE).all() and unit_or_zero.all()
     if not good:
         if not (np.isfinite(p).all() and np.isfinite(q).all()):
             raise FrameError("not_finite", "NaN or infinite position or quaternion",

@@ -37,12 +37,12 @@ class Source(Protocol):
 def body_from_positions(body_id: int, positions: np.ndarray, tracking: np.ndarray,
                         orientations: np.ndarray | None = None) -> Body:
     """A Body whose missing quaternions (zero, or all of them when None) are derived from
-    the positions with Kinect v2's convention."""
+    the positions with Kinect v2's convention, and flagged so."""
     positions = np.asarray(positions, dtype=float)
     if orientations is None:
         orientations = np.zeros(positions.shape[:-1] + (4,))
-    filled, _ = fill_missing_orientations(positions[None], np.asarray(orientations)[None])
-    return Body(body_id, positions, filled[0], np.asarray(tracking, dtype=np.uint8))
+    filled, derived = fill_missing_orientations(positions[None], np.asarray(orientations)[None])
+    return Body(body_id, positions, filled[0], np.asarray(tracking, dtype=np.uint8), derived)
 
 
 def import_extra(source: str, extra: str, *modules: str, note: str = ""

@@ -51,9 +51,10 @@ class RecordingSource:
         offset = 0.0
         while True:
             for rec in self.recordings:
+                derived = rec.orientations_derived
                 for t, p, q, s in zip(rec.timestamps, rec.positions, rec.orientations,
                                       rec.tracking):
-                    yield Capture(offset + float(t), (Body(RECORDED_BODY_ID, p, q, s),))
+                    yield Capture(offset + float(t), (Body(RECORDED_BODY_ID, p, q, s, derived),))
                 offset += rec.duration + 1.0 / rec.frame_rate
             if not self.loop:
                 return
