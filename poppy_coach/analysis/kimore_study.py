@@ -27,7 +27,7 @@ from scipy.ndimage import uniform_filter1d
 from scipy.stats import spearmanr
 
 from poppy_coach.analysis.features import pose_manifold, recording_features
-from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
+from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded, stream_recording
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.repetitions import split_cycles
 from poppy_coach.analysis.skeleton import Recording
@@ -108,13 +108,8 @@ class ExerciseResult:
 
 def live_scores(model: ExerciseModel, recording: Recording) -> list[float]:
     """Global scores of the repetitions the live assessor finds in a whole recording."""
-    assessor = LiveAssessor(model)
-    events = []
-    for i in range(recording.n_frames):
-        events += assessor.push(float(recording.timestamps[i]), recording.positions[i],
-                                recording.orientations[i], recording.tracking[i])
-    events += assessor.finish()
-    return [e.global_score for e in events if isinstance(e, RepetitionEnded)]
+    return [e.global_score for e in stream_recording(LiveAssessor(model), recording)
+            if isinstance(e, RepetitionEnded)]
 
 
 def middle(items: list, n: int) -> list:

@@ -559,13 +559,18 @@ class Agreement:
         return None if error is None else (error["label"], error["body_part"])
 
 
+def stream_recording(assessor: LiveAssessor, recording: Recording) -> list[LiveEvent]:
+    """Every frame of ``recording`` pushed through ``assessor``, then ``finish``: the events."""
+    events: list[LiveEvent] = []
+    for i in range(recording.n_frames):
+        events += assessor.push(float(recording.timestamps[i]), recording.positions[i],
+                                recording.orientations[i], recording.tracking[i])
+    return events + assessor.finish()
+
+
 def compare_with_offline(model: ExerciseModel, recording: Recording,
                          positions_only: bool = False) -> Agreement:
     """Assess ``recording`` offline and live (frame by frame, then ``finish``), same model."""
-    offline = assess(model, recording)
-    assessor = LiveAssessor(model, positions_only=positions_only)
-    events: list[LiveEvent] = []
-    for i in range(recording.n_frames):
-        events += assessor.push(recording.timestamps[i], recording.positions[i],
-                                recording.orientations[i], recording.tracking[i])
-    return Agreement(offline, events + assessor.finish())
+    return Agreement(assess(model, recording),
+                     stream_recording(LiveAssessor(model, positions_only=positions_only),
+                                      recording))
