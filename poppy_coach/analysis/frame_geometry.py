@@ -243,21 +243,22 @@ class FrameScorer:
             const = (-0.5 * len(tan) * _LOG_2PI + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
                      + self._log_weights)
             self._parts.append((name, tan, prec, const))
-        # Log at the means: conj(mu_k) * x = x @ L(conj mu_k), one fixed matrix per k.
+        # Log at the means: conj(mu_k) * x = x @ L(conj mu_k), one fixed matrix per k,
+        # stacked (K, 4J, 4J) so that all K products are one matmul call.
         left = _BlockProduct(len(self._log.layout.q_amb), "left")
-        self._left_conj_means = [left.set(b).copy() for b in self._log._conj_bases]
+        self._left_conj_means = np.stack([left.set(b).copy() for b in self._log._conj_bases])
 
     def batch(self, points: np.ndarray) -> np.ndarray:
         """(L, ambient) points -> (L, n_subsets) log-likelihoods, subsets in given order."""
         lay = self._log.layout
         points = np.asarray(points, dtype=float)
+        length = len(points)
         q = points[:, lay.q_amb.ravel()]
-        v = np.empty((self._log.n, len(points), lay.tangent_dim))
-        for c, matrix in enumerate(self._left_conj_means):
-            r = (q @ matrix).reshape(len(points), -1, 4)
-            v[c][:, lay.q_tan] = _s3_log_of_products(r)
-            v[c][:, lay.e_tan] = points[:, lay.e_amb] - self._log._eu[c]
-        out = np.empty((len(points), len(self._parts)))
+        v = np.empty((self._log.n, length, lay.tangent_dim))  # (K, L, tangent)
+        r = np.matmul(q, self._left_conj_means).reshape(self._log.n, length, -1, 4)
+        v[:, :, lay.q_tan] = _s3_log_of_products(r)
+        v[:, :, lay.e_tan] = points[None, :, lay.e_amb] - self._log._eu[:, None]
+        out = np.empty((length, len(self._parts)))
         for n, (_, tan, prec, const) in enumerate(self._parts):
             z = np.matmul(v[:, :, tan], prec)  # (K, L, d)
             a = const[:, None] - 0.5 * np.einsum("kle,kle->kl", z, z)
