@@ -216,7 +216,7 @@ def test_frame_scorer_equals_the_gmm_scores():
     scorer = FrameScorer(model.gmm, levels)
     x = np.concatenate([[0.4], model.ideal_means[80]]) + 0.01 * random_poses(1, 4)[0, 0]
     x = time_pose_manifold().project(x)
-    got = scorer(x)
+    got = dict(zip(levels, scorer.batch(x[None])[0]))
     for name, factors in levels.items():
         assert got[name] == pytest.approx(float(model.gmm.score_samples(x, factors)), rel=1e-9)
 

@@ -265,13 +265,3 @@ class FrameScorer:
             top = a.max(axis=0)
             out[:, n] = top + np.log(np.exp(a - top).sum(axis=0))
         return out
-
-    def __call__(self, x: np.ndarray) -> dict[str, float]:
-        v = self._log(x)  # (K, tangent)
-        out = {}
-        for name, tan, prec, const in self._parts:
-            z = np.matmul(v[:, None, tan], prec)[:, 0]
-            a = const - 0.5 * np.einsum("ke,ke->k", z, z)
-            top = a.max()
-            out[name] = float(top + np.log(np.exp(a - top).sum()))
-        return out

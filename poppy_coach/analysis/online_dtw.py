@@ -105,7 +105,7 @@ class OnlineDTW:
 def geodesic_cost(manifold, reference: np.ndarray) -> Cost:
     """Local cost: geodesic distance on ``manifold`` (anything with ``dist(x, y)`` that
     broadcasts, e.g. the pose ProductManifold) to the frames of ``reference`` (M, ambient).
-    The live assessor uses the faster equivalent ``frame_geometry.BaseLog.dist``."""
+    The live assessor uses the faster equivalent ``frame_geometry.PoseDistances.row``."""
     reference = np.asarray(reference, dtype=float)
 
     def cost(frame: np.ndarray, lo: int, hi: int) -> np.ndarray:
