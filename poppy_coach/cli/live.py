@@ -91,6 +91,7 @@ def _kimore_study(args: argparse.Namespace) -> int:
             print(f"    {s.subject:7s} {s.group:10s} TS {s.clinical:5.1f}  offline "
                   f"{s.offline:5.1f} ({s.offline_repetitions} reps)  live {s.live:5.1f} "
                   f"({s.live_repetitions} reps)")
+        print("    " + _kimore_summary(result.subjects))
         out[exercise] = {"expert_repetitions": result.expert_repetitions,
                          "spearman_offline": off, "spearman_live": live,
                          "subjects": [vars(s) for s in result.subjects]}
@@ -99,6 +100,20 @@ def _kimore_study(args: argparse.Namespace) -> int:
 
         atomic_write_text(args.json, json.dumps(out, indent=1) + "\n")
     return 0
+
+
+def _kimore_summary(subjects: list) -> str:
+    """The figures of docs/live.md over one exercise's subjects."""
+    import numpy as np
+
+    offline = np.array([s.offline for s in subjects])
+    gap = np.array([abs(s.live - s.offline) for s in subjects])
+    reps = np.array([abs(s.live_repetitions - s.offline_repetitions) for s in subjects])
+    return (f"offline scores median {np.nanmedian(offline):.1f}, max {np.nanmax(offline):.1f} %;"
+            f" |live - offline| largest {np.nanmax(gap):.1f} points; repetitions live / offline "
+            f"{sum(s.live_repetitions for s in subjects)} / "
+            f"{sum(s.offline_repetitions for s in subjects)}, within one for "
+            f"{int((reps <= 1).sum())} of {len(subjects)} subjects (at most {reps.max()} apart)")
 
 
 def _live_benchmark(args: argparse.Namespace) -> int:
