@@ -17,6 +17,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
 
 _LOG_2PI = np.log(2 * np.pi)
@@ -227,7 +228,7 @@ class FrameScorer:
     subset's precision factor is the one ``RiemannianGMM`` uses for its marginal.
     """
 
-    def __init__(self, gmm, subsets: dict[str, Sequence[int] | None]):
+    def __init__(self, gmm: RiemannianGMM, subsets: dict[str, Sequence[int] | None]):
         manifold = gmm.manifold_
         self._log = BaseLog(manifold, gmm.means_)
         self._log_weights = np.log(gmm.weights_)

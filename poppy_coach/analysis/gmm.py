@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Sequence
+from contextlib import AbstractContextManager
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -31,7 +32,7 @@ KARCHER_TOL = 1e-6
 _threadpools: ThreadpoolController | None = None
 
 
-def single_thread_blas():
+def single_thread_blas() -> AbstractContextManager:
     """Context limiting BLAS to one thread. The model's matrices are small (d ~ 70): with
     OpenBLAS threads on a loaded 2-core board, EM measured 10x slower than single-threaded."""
     global _threadpools

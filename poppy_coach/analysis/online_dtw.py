@@ -20,6 +20,8 @@ from typing import Callable
 
 import numpy as np
 
+from poppy_coach.analysis.manifold import ProductManifold
+
 # cost(frame, lo, hi) -> (hi - lo,) local distances of one frame to reference frames lo..hi-1.
 Cost = Callable[[np.ndarray, int, int], np.ndarray]
 
@@ -102,7 +104,7 @@ class OnlineDTW:
         return c + np.minimum.accumulate(entry - shifted)
 
 
-def geodesic_cost(manifold, reference: np.ndarray) -> Cost:
+def geodesic_cost(manifold: ProductManifold, reference: np.ndarray) -> Cost:
     """Local cost: geodesic distance on ``manifold`` (anything with ``dist(x, y)`` that
     broadcasts, e.g. the pose ProductManifold) to the frames of ``reference`` (M, ambient).
     The live assessor uses the faster equivalent ``frame_geometry.PoseDistances.row``."""
