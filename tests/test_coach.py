@@ -158,8 +158,9 @@ class Rig:
         self.coach = Coach(self.robot, self.voice, self._assessor_for, self.records,
                            settings, publisher=self.publisher, clock=self.clock)
 
-    def _assessor_for(self, exercise):
+    def _assessor_for(self, exercise, positions_only=False):
         self.assessors.append(FakeAssessor())
+        self.assessors[-1].positions_only = positions_only
         return self.assessors[-1]
 
     @property
@@ -170,11 +171,11 @@ class Rig:
     def log(self):
         return self.records.logs[-1]
 
-    def frame(self, events=(), tracked=True):
+    def frame(self, events=(), tracked=True, derived=False):
         self.assessor.next = list(events)
         tracking = np.full(N_JOINTS, 2 if tracked else 0, dtype=np.uint8)
         self.coach.handle(Frame(self.clock.now, np.zeros((N_JOINTS, 3)),
-                                np.tile([1.0, 0, 0, 0], (N_JOINTS, 1)), tracking))
+                                np.tile([1.0, 0, 0, 0], (N_JOINTS, 1)), tracking, derived))
 
     def to_watching(self):
         self.coach.handle(Press("short"))
@@ -494,6 +495,17 @@ def test_a_robot_and_a_voice_failing_at_the_end_still_leave_the_session_recorded
     rig.coach.handle(Remote("stop"))
     assert rig.coach.state is State.IDLE
     assert rig.records_of("session_end")[0]["repetitions"] == 1 and rig.log.closed
+
+
+def test_a_source_without_orientations_is_assessed_on_positions_only():
+    rig = Rig()
+    rig.to_watching()
+    rig.frame()
+    assert not rig.assessor.positions_only and rig.assessor.pushed == 1
+    rig.frame(derived=True)  # a webcam took over from the Kinect
+    assert rig.assessor.positions_only and rig.assessor.pushed == 1
+    rig.frame(derived=True)
+    assert len(rig.assessors) == 2 and rig.assessor.pushed == 2
 
 
 def test_a_late_demo_done_of_a_stopped_demonstration_is_ignored():

@@ -124,6 +124,7 @@ class Frame:
     positions: np.ndarray
     orientations: np.ndarray
     tracking: np.ndarray
+    orientations_derived: bool = False  # the sensor has none (webcam): computed from positions
 
 
 @dataclass(frozen=True)
@@ -244,7 +245,7 @@ class _ExerciseProgress:
 class Coach:
     """The coaching session; feed it inputs with ``handle`` and call ``tick`` often."""
 
-    def __init__(self, robot: Robot, voice: Voice, assessor_for: Callable[[str], Assessor],
+    def __init__(self, robot: Robot, voice: Voice, assessor_for: Callable[..., Assessor],
                  records: Records, settings: CoachSettings = CoachSettings(),
                  publisher: Publisher | None = None,
                  post: Callable[[Input], None] | None = None,
@@ -266,6 +267,7 @@ class Coach:
         self.bad_frames = 0
         self._log: SessionLog | None = None
         self._assessor: Assessor | None = None
+        self._positions_only = False  # the assessor's mode, following the frames' source
         self._remaining: list[ExercisePlan] = []
         self._progress: _ExerciseProgress | None = None
         self._done: list[_ExerciseProgress] = []
@@ -413,7 +415,7 @@ class Coach:
             return
         plan = self._remaining.pop(0)
         self._progress = _ExerciseProgress(plan)
-        self._assessor = self.assessor_for(plan.exercise)
+        self._assessor = self.assessor_for(plan.exercise, positions_only=self._positions_only)
         try:
             self.voice.say_phrase(f"intro_{plan.exercise.lower()}",
                                   repetitions=plan.repetitions)
@@ -458,6 +460,15 @@ class Coach:
             self.voice.say_phrase("welcome_back")
             self._last_progress = self._last_seen
             self._set(State.WATCHING)
+        if frame.orientations_derived != self._positions_only:
+            # Orientations derived from positions lack the twist about each bone: such a
+            # source is assessed on positions only (the model's own calibration for it).
+            self._positions_only = frame.orientations_derived
+            log.info("the sensor %s orientations: assessing on %s", "has no" if
+                     self._positions_only else "gives", "positions only" if
+                     self._positions_only else "positions and orientations")
+            self._assessor = self.assessor_for(self._progress.plan.exercise,
+                                               positions_only=self._positions_only)
         try:
             events = self._assessor.push(frame.t, frame.positions, frame.orientations,
                                          frame.tracking)

@@ -22,8 +22,9 @@ def model_path(exercise: str, models_dir: str | Path = MODELS_DIR) -> Path:
 
 
 def assessor_factory(exercises: Iterable[str], language: str,
-                     models_dir: str | Path = MODELS_DIR) -> Callable[[str], object]:
-    """Load the model of each exercise; returns ``exercise -> new LiveAssessor``."""
+                     models_dir: str | Path = MODELS_DIR) -> Callable[..., object]:
+    """Load the model of each exercise; returns ``(exercise, positions_only) -> new
+    LiveAssessor`` (positions_only for sources whose orientations are derived)."""
     from poppy_coach.analysis.live import LiveAssessor
     from poppy_coach.analysis.model import ExerciseModel
 
@@ -32,7 +33,7 @@ def assessor_factory(exercises: Iterable[str], language: str,
         models[exercise] = ExerciseModel.load(model_path(exercise, models_dir), exercise)
         log.info("model of %s loaded", exercise)
 
-    def assessor_for(exercise: str) -> LiveAssessor:
-        return LiveAssessor(models[exercise], language=language)
+    def assessor_for(exercise: str, positions_only: bool = False) -> LiveAssessor:
+        return LiveAssessor(models[exercise], language=language, positions_only=positions_only)
 
     return assessor_for

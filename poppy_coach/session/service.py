@@ -125,7 +125,7 @@ class CoachService:
         post = self.runner.post
         self.receiver = Receiver(
             link, on_frame=lambda f: post(Frame(f.capture_time, f.positions, f.orientations,
-                                                f.tracking)),
+                                                f.tracking, f.orientations_derived)),
             on_host_lost=lambda: post(HostLost()), on_host_back=lambda: post(HostBack()))
         self.receiver.start()
         self._closers.append(("receiver", self.receiver.close))
