@@ -124,6 +124,23 @@ def test_cli_assess_readable_report_and_bad_model(model_file, tmp_path):
     assert str(tmp_path / "x.npz") in done.stderr
 
 
+def test_cli_malformed_recording_and_foreign_model_are_one_line_each(model_file, tmp_path):
+    import gzip
+
+    import numpy as np
+
+    rows = gzip.decompress((KERAAL / "G3-CTK-C-0.txt.gz").read_bytes()).decode().splitlines()
+    bad = tmp_path / "bad.txt"
+    bad.write_text("\n".join(rows[:2] + ["abc " + rows[2].split(" ", 1)[1]] + rows[3:]) + "\n")
+    done = _cli("assess", model_file, bad)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.count("\n") == 1 and str(bad) in done.stderr and "row 3" in done.stderr
+    foreign = tmp_path / "foreign.npz"
+    np.savez(foreign, weights=np.ones(3))
+    done = _cli("assess", foreign, KERAAL / "G3-CTK-C-0.txt.gz")
+    assert done.returncode == 2 and done.stderr.count("\n") == 1 and str(foreign) in done.stderr
+
+
 def test_cli_learn_from_files_then_assess(tmp_path):
     out = tmp_path / "CTK.npz"
     done = _cli("learn", "--exercise", "CTK", "--components", "3",
