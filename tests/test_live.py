@@ -291,3 +291,24 @@ def test_degenerate_frames_never_break_the_assessor():
             for event in assessor.push(i / 30, p, q, s) + (assessor.finish() if i == 599 else []):
                 values = [v for v in event.to_json().values() if isinstance(v, float)]
                 assert np.isfinite(values).all(), event
+
+
+def test_cli_live_agreement_prints_each_recording_and_the_summary(tmp_path):
+    import subprocess
+    import sys
+
+    index = tmp_path / "index.csv"
+    index.write_text("file,exercise\n" + f"{KERAAL / ROWS[0]['file']},{ROWS[0]['exercise']}\n")
+    models = tmp_path / "models"
+    models.mkdir()
+    model_for(ROWS[0]["exercise"]).save(models / f"{ROWS[0]['exercise']}.npz")
+    run = [sys.executable, "-m", "poppy_coach.cli", "live-agreement", "--index", str(index),
+           "--models-dir", str(models)]
+    done = subprocess.run(run, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    lines = done.stdout.strip().splitlines()
+    assert len(lines) == 3 and lines[1].startswith(ROWS[0]["file"].split("/")[-1])
+    assert lines[2].startswith("1 recordings:") and "same error 1/1" in lines[2]
+    index.write_text("file\nx.txt\n")
+    done = subprocess.run(run, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2 and str(index) in done.stderr and "exercise" in done.stderr
