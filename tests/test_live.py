@@ -311,4 +311,5 @@ def test_cli_live_agreement_prints_each_recording_and_the_summary(tmp_path):
     assert lines[2].startswith("1 recordings:") and "same error 1/1" in lines[2]
     index.write_text("file\nx.txt\n")
     done = subprocess.run(run, capture_output=True, text=True, timeout=120)
-    assert done.returncode == 2 and str(index) in done.stderr and "exercise" in done.stderr
+    assert done.returncode == 2 and done.stdout == "" and str(index) in done.stderr
+    assert "exercise" in done.stderr

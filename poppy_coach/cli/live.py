@@ -147,10 +147,11 @@ def _live_agreement(args: argparse.Namespace) -> int:
     from poppy_coach.analysis.orientation import derive_orientations
     from poppy_coach.recordings import read_recording
 
+    rows = read_csv(args.index, ("file", "exercise"))
     models: dict[str, ExerciseModel] = {}
     differences, same_error = [], 0
     print(f"{'recording':28s} {'offline':>7s} {'live':>6s} {'diff':>6s}  offline error / live error")
-    for row in read_csv(args.index, ("file", "exercise")):
+    for row in rows:
         exercise = row["exercise"]
         if exercise not in models:
             models[exercise] = ExerciseModel.load(args.models_dir / f"{exercise}.npz", exercise)
