@@ -81,3 +81,26 @@ def test_a_model_from_experts_scores_other_subjects_offline_and_live():
         assert abs(s.live - s.offline) <= 15
     rho, p, n = result.spearman("offline")
     assert n == len(others) and -1 <= rho <= 1 and 0 <= p <= 1
+
+
+def test_cli_unknown_exercise_or_too_few_experts_is_one_error(tmp_path):
+    import subprocess
+    import sys
+
+    def run(data, exercise):
+        return subprocess.run([sys.executable, "-m", "poppy_coach.cli", "kimore-study",
+                               "--data", str(data), "--exercise", exercise],
+                              capture_output=True, text=True, timeout=120)
+
+    done = run(KIMORE, "Es9")
+    assert done.returncode == 2 and done.stdout == "" and "Es9" in done.stderr
+    # One expert only: nothing to learn a calibration from.
+    rows = list(csv.DictReader(open(KIMORE / "index.csv")))
+    expert = next(r for r in rows if r["group"] == EXPERT and r["exercise"] == "Es1")
+    (tmp_path / "index.csv").write_text(
+        "subject,group,exercise,position\n"
+        f"{expert['subject']},{EXPERT},Es1,{KIMORE / expert['position']}\n")
+    (tmp_path / "scores.csv").write_text("subject\n")
+    done = run(tmp_path, "Es1")
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert str(tmp_path / "index.csv") in done.stderr and "Expert" in done.stderr

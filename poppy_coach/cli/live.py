@@ -62,12 +62,15 @@ def register(commands: argparse._SubParsersAction) -> None:
 
 
 def _kimore_study(args: argparse.Namespace) -> int:
-    from poppy_coach.analysis.kimore_study import study_exercise
+    from poppy_coach.analysis.kimore_study import EXPERT, study_exercise
     from poppy_coach.recordings import read_recording
 
     index = read_csv(args.data / "index.csv", ("subject", "group", "exercise", "position"))
     scores = {r["subject"]: r for r in read_csv(args.data / "scores.csv", ("subject",))}
     exercises = args.exercise or sorted({r["exercise"] for r in index})
+    unknown = sorted(set(exercises) - {r["exercise"] for r in index})
+    if unknown:
+        raise InputError(args.data / "index.csv", f"no recordings of {', '.join(unknown)}")
     out = {}
     print(f"{'exercise':8s} {'experts':>7s} {'subjects':>8s}  {'offline rho (p)':>16s}  "
           f"{'live rho (p)':>16s}")
@@ -82,9 +85,12 @@ def _kimore_study(args: argparse.Namespace) -> int:
             groups[row["subject"]] = row["group"]
             ts = scores.get(row["subject"], {}).get(f"TS_{exercise}")
             clinical[row["subject"]] = float(ts) if ts not in (None, "") else math.nan
+        n_experts = sum(g == EXPERT for g in groups.values())
+        if n_experts < 2:
+            raise InputError(args.data / "index.csv", f"exercise {exercise}: {n_experts} "
+                                                      f"readable Expert recordings, 2 needed")
         result, _ = study_exercise(exercise, recordings, groups, clinical, args.per_expert)
         off, live = result.spearman("offline"), result.spearman("live")
-        n_experts = sum(g == "Expert" for g in groups.values())
         print(f"{exercise:8s} {n_experts:7d} {len(result.subjects):8d}  "
               f"{off[0]:+.2f} (p={off[1]:.2f})   {live[0]:+.2f} (p={live[1]:.2f})")
         for s in result.subjects:
