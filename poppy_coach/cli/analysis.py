@@ -9,6 +9,7 @@ import time
 from collections import defaultdict
 from pathlib import Path
 
+from poppy_coach.cli.options import positive_int
 from poppy_coach.errors import InputError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
 
@@ -30,7 +31,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--error", nargs=3, action="append", default=[],
                    metavar=("FILE", "ERROR", "BODY_PART"),
                    help="an erroneous recording, e.g. --error f.txt E1 left_arm (repeatable)")
-    p.add_argument("--components", type=int, default=None,
+    p.add_argument("--components", type=positive_int, default=None,
                    help="GMM components (default: the model's default)")
     p.add_argument("--models-dir", type=Path, default=MODELS_DIR,
                    help="where <EXERCISE>.npz is written (default: %(default)s)")
@@ -54,7 +55,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p = commands.add_parser("benchmark", help="time learn and assess on indexed recordings")
     p.add_argument("--index", type=Path, default=DEFAULT_INDEX, help="index CSV")
     p.add_argument("--exercise", default="CTK", help="exercise to learn (default: %(default)s)")
-    p.add_argument("--repeat", type=int, default=5, help="assess passes over the recordings")
+    p.add_argument("--repeat", type=positive_int, default=5, help="assess passes over the recordings")
     p.set_defaults(run=_benchmark)
 
 
@@ -248,7 +249,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     recordings = [rec for _, rec in items]
     assess(model, recordings[0])  # warm-up (imports, caches)
     times = []
-    for _ in range(max(1, args.repeat)):
+    for _ in range(args.repeat):
         for rec in recordings:
             started = time.perf_counter()
             assess(model, rec)

@@ -8,6 +8,7 @@ import math
 from pathlib import Path
 
 from poppy_coach.cli.analysis import read_csv
+from poppy_coach.cli.options import positive_float, positive_int
 from poppy_coach.errors import InputError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
 
@@ -25,7 +26,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--data", type=Path, default=KIMORE,
                    help="KIMORE folder with index.csv and scores.csv (default: %(default)s)")
     p.add_argument("--exercise", action="append", help="only these (Es1, Es2, Es3; repeatable)")
-    p.add_argument("--per-expert", type=int, default=3,
+    p.add_argument("--per-expert", type=positive_int, default=3,
                    help="middle repetitions of each expert to learn from (default: %(default)s)")
     p.add_argument("--json", type=Path, help="also write every subject's scores here")
     p.set_defaults(run=_kimore_study)
@@ -40,11 +41,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                    help="exercise model (default: %(default)s)")
     p.add_argument("--index", type=Path, default=KERAAL_INDEX,
                    help="index CSV whose recordings of the model's exercise are streamed")
-    p.add_argument("--passes", type=int, default=3, help="passes over the recordings")
+    p.add_argument("--passes", type=positive_int, default=3, help="passes over the recordings")
     p.add_argument("--pin", action="store_true", help="pin the process to one CPU")
     p.add_argument("--zenoh", action="store_true", help="also measure end to end over zenoh")
-    p.add_argument("--rate", type=float, default=30.0, help="zenoh replay rate, frames/s")
-    p.add_argument("--seconds", type=float, default=20.0, help="zenoh run length")
+    p.add_argument("--rate", type=positive_float, default=30.0, help="zenoh replay rate, frames/s")
+    p.add_argument("--seconds", type=positive_float, default=20.0, help="zenoh run length")
     p.set_defaults(run=_live_benchmark)
 
     p = commands.add_parser(
