@@ -3,7 +3,7 @@ an exercise, global and body-part scores, plus detection AUC and body-part accur
 
 No recording is scored by a model that saw it. With n correct demos there are n folds:
 fold k is the model fitted without demo k (the fit's own leave-one-out pass), its percent
-calibrated on the other demos' held-out steps only. Demo k is scored by fold k; every
+calibrated on the other demos' held-out pairs only. Demo k is scored by fold k; every
 erroneous recording by every fold (the table shows the mean), so correct and erroneous
 recordings meet the same models and calibrations (as in the paper: trained on some
 executions, tested on others). Error labels are predicted by a classifier refitted without
@@ -100,7 +100,7 @@ def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
         return CORRECT, 1.0
     keep = [i for i in range(len(labels)) if i != k]
     if len({labels[i] for i in keep}) < 2:
-        return "unknown", 0.0
+        return UNKNOWN, 0.0
     clf = ErrorClassifier().fit(np.array([features[i] for i in keep]), [labels[i] for i in keep])
     p = clf.predict(x)
     return p.label, p.confidence
@@ -112,8 +112,9 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
     recording, error code, body part). ``hyper``: ExerciseModel.fit_report's.
 
     Fold k is the model fitted without correct demo k, calibrated on the other demos'
-    held-out steps. Demo k is scored by fold k; an erroneous recording by every fold (the
-    mean is reported), so that correct and erroneous recordings meet the same models.
+    held-out (frame, ideal step) pairs. Demo k is scored by fold k; an erroneous recording
+    by every fold (the mean is reported), so that correct and erroneous recordings meet the
+    same models.
     """
     model, report = ExerciseModel.fit_report(
         exercise, [r for _, r in correct], [(r, e, p) for _, r, e, p in errors], **hyper)
