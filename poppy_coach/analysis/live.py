@@ -266,13 +266,13 @@ class LiveAssessor:
         p = np.asarray(positions, dtype=float)
         q = np.asarray(orientations, dtype=float)
         s = np.asarray(tracking)
-        where = f"frame at t={t!r}"
         if p.shape != (N_JOINTS, 3) or q.shape != (N_JOINTS, 4) or s.shape != (N_JOINTS,):
             raise RecordingError("live stream", f"expected positions (25, 3), orientations "
                                  f"(25, 4), tracking (25,), got {p.shape}, {q.shape}, {s.shape}",
-                                 where=where)
+                                 where=f"frame at t={t!r}")
         if not (np.isfinite(p).all() and np.isfinite(q).all() and np.isfinite(t)):
-            raise RecordingError("live stream", "not finite (NaN or infinite)", where=where)
+            raise RecordingError("live stream", "not finite (NaN or infinite)",
+                                 where=f"frame at t={t!r}")
         lost = s < (Tracking.TRACKED if self.hold_inferred else Tracking.INFERRED)
         no_orientation = np.linalg.norm(q, axis=-1) < 0.5
         lost |= no_orientation  # hold it too
