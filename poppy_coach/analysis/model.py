@@ -398,8 +398,17 @@ class ExerciseModel:
     def start_frame(self, recording: Recording, poses: np.ndarray | None = None) -> int:
         """Start detection: ``START_MARGIN`` frames before the first threshold crossing."""
         poses = features(recording) if poses is None else poses
-        values = segmentation.motion_values(poses, pose_manifold(),
-                                            _window(self.window_seconds, recording))
+        window = _window(self.window_seconds, recording)
+        # Only the first upward crossing matters: the motion values of a growing prefix, not
+        # of the whole recording (most of an assess's time when it was). Each frame's window
+        # is its own past, so a prefix has the same windows (values equal to the Karcher
+        # iteration's tolerance: the batch iterates as long as its slowest window).
+        n = 4 * window
+        while True:
+            values = segmentation.motion_values(poses[:n], pose_manifold(), window)
+            if len(segmentation.crossings(values, self.motion_threshold)[0]) or n >= len(poses):
+                break
+            n *= 2
         start = segmentation.start_frame(values, self.motion_threshold)
         # A recording must keep enough frames to be aligned to the whole ideal movement.
         return min(start, max(0, len(poses) - len(self.ideal_times) // 4))
