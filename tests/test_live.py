@@ -127,7 +127,8 @@ def test_an_occluded_arm_does_not_wreck_the_scores():
     assert abs(occluded[0].body_parts["left_arm"] - clean[0].body_parts["left_arm"]) <= 10
     assert occluded[0].occluded["left_arm"] > 0.1 and occluded[0].occluded["spine"] == 0
     # 30 wrecked frames are about an eighth of the repetition's alignment pairs (the unit of
-    # the scores): scored, they cost the arm clearly more than the handling does.
+    # the scores): scored, they cost the arm clearly more than the handling does (or lose
+    # the repetition altogether, which is worse still).
     assert not wrecked or wrecked[0].body_parts["left_arm"] < occluded[0].body_parts["left_arm"] - 5
 
 
