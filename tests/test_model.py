@@ -220,6 +220,7 @@ def test_an_incomplete_execution_scores_below_the_full_one_and_the_pass_level(he
                           for e in errors)
         assert full["global"] > worst_error, (model.exercise, k, full, worst_error)
         previous = full["global"]
+        row = [f"{model.exercise} C-{k}", f"{full['global']:.1f}"]
         for share in (0.5, 0.25):
             end = start + int(round(share * (recording.n_frames - start)))
             _, scored = model.score_with(core, recording.slice(0, end))
@@ -235,6 +236,9 @@ def test_an_incomplete_execution_scores_below_the_full_one_and_the_pass_level(he
                 "transitions"] + model.segments["transitions_and_holds"])
                 if seg.start >= scored.reached]
             assert past and all(s.score == 0 and s.start == s.end for s in past)
+            row.append(f"{cut['global']:.1f}")
+        # The table of docs/analysis.md (pytest -s -k incomplete prints it).
+        print("| " + " | ".join(row + [f"{fold.pass_score:.1f}", f"{worst_error:.1f}"]) + " |")
 
 
 def test_classifier_confidence_and_unknown():
