@@ -156,6 +156,14 @@ def test_cli_learn_from_files_then_assess(tmp_path):
     assert done.returncode == 2 and "two correct" in done.stderr and "Traceback" not in done.stderr
 
 
+@pytest.mark.parametrize("given, expected", [("bic", "bic"), ("BIC", "bic"), ("4", 4)])
+def test_cli_learn_components_a_count_or_bic(given, expected):
+    from poppy_coach.cli import build_parser
+
+    args = build_parser().parse_args(["learn", "--exercise", "CTK", "--components", given])
+    assert args.components == expected
+
+
 def test_cli_evaluate_writes_table_one(tmp_path):
     rows = ["file,exercise,label,error,body_part"]
     rows += [f"{KERAAL}/G3-CTK-C-{i}.txt.gz,CTK,correct,," for i in range(3)]

@@ -17,6 +17,11 @@ DEFAULT_INDEX = SHARED_DATA_DIR / "keraal" / "index.csv"
 _INDEX_COLUMNS = ("file", "exercise", "label", "error", "body_part")
 
 
+def _components(text: str) -> int | str:
+    """--components: a positive count, or "bic"."""
+    return "bic" if text.lower() == "bic" else positive_int(text)
+
+
 def register(commands: argparse._SubParsersAction) -> None:
     """Add this area's commands to the parser."""
     p = commands.add_parser("learn", help="learn exercise models from expert recordings",
@@ -31,8 +36,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--error", nargs=3, action="append", default=[],
                    metavar=("FILE", "ERROR", "BODY_PART"),
                    help="an erroneous recording, e.g. --error f.txt E1 left_arm (repeatable)")
-    p.add_argument("--components", type=positive_int, default=None,
-                   help="GMM components (default: the model's default)")
+    p.add_argument("--components", type=_components, default=None,
+                   help='GMM components, or "bic" to let the data choose them by BIC '
+                        "(default: the model's default)")
     p.add_argument("--models-dir", type=Path, default=MODELS_DIR,
                    help="where <EXERCISE>.npz is written (default: %(default)s)")
     p.add_argument("--out", type=Path, help="output file (one exercise only)")
@@ -130,8 +136,9 @@ def _learn(args: argparse.Namespace) -> int:
             raise InputError(None, f"{exercise}: at least two correct recordings are needed "
                                    f"(got {len(correct)})")
         started = time.perf_counter()
-        model = ExerciseModel.fit(exercise, correct, errors,
-                                  n_components=args.components or DEFAULT_COMPONENTS)
+        components = {None: DEFAULT_COMPONENTS, "bic": None}.get(args.components,
+                                                                 args.components)
+        model = ExerciseModel.fit(exercise, correct, errors, n_components=components)
         seconds = time.perf_counter() - started
         out = args.out or args.models_dir / f"{exercise}.npz"
         model.save(out)
