@@ -25,7 +25,7 @@ import numpy as np
 from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.skeleton import Recording
-from poppy_coach.measure import peak_rss_mb, rss_mb
+from poppy_coach.measure import peak_rss_mb, rss_mb, spread
 
 
 def one_core() -> str:
@@ -55,10 +55,10 @@ class FrameCostReport:
         return [
             f"frames: {len(us)} ({self.pinning}); repetitions found {self.repetitions} "
             f"of {self.expected} streamed",
-            f"push CPU time: median {np.median(cpu):.0f} us, p99 {np.percentile(cpu, 99):.0f} us, "
-            f"max {cpu.max():.0f} us; {len(cpu) / self.cpu.sum():.0f} frames/s on one core",
-            f"push wall time: median {np.median(us):.0f} us, p99 {np.percentile(us, 99):.0f} us, "
-            f"max {us.max():.0f} us (includes waiting for the CPU on a shared machine)",
+            f"push CPU time: {spread(cpu, 'us', 0)}; {len(cpu) / self.cpu.sum():.0f} frames/s "
+            f"on one core",
+            f"push wall time: {spread(us, 'us', 0)} (includes waiting for the CPU on a shared "
+            f"machine)",
             f"memory: process RSS {self.rss_before_mb:.1f} MB -> {self.rss_after_mb:.1f} MB; "
             f"assessor's arrays {self.assessor_kb:.0f} kB (fixed, whatever the stream length)",
         ]
@@ -105,12 +105,10 @@ class EndToEndReport:
         ms, ev = self.latencies * 1e3, self.event_latencies * 1e3
         out = [f"zenoh loopback, host process at {self.rate:g} fps: {self.received} frames "
                f"received, dropped {self.dropped or 'none'}, {self.repetitions} repetitions",
-               f"publish -> assessor done, every frame: median {np.median(ms):.2f} ms, "
-               f"p99 {np.percentile(ms, 99):.2f} ms, max {ms.max():.2f} ms"]
+               f"publish -> assessor done, every frame: {spread(ms, 'ms', 2)}"]
         if len(ev):
-            out.append(f"publish -> event, {len(ev)} frames with events: median "
-                       f"{np.median(ev):.2f} ms, p99 {np.percentile(ev, 99):.2f} ms, "
-                       f"max {ev.max():.2f} ms")
+            out.append(f"publish -> event, {len(ev)} frames with events: "
+                       f"{spread(ev, 'ms', 2)}")
         out.append(f"receiving process: RSS {self.rss_before_mb:.1f} MB before the session, "
                    f"max {self.rss_max_mb:.1f} MB")
         return out

@@ -1,8 +1,17 @@
-"""Memory figures for the benchmark commands."""
+"""Figures for the benchmark commands: the spread of timings, and memory."""
 
 from __future__ import annotations
 
 import resource
+
+import numpy as np
+
+
+def spread(values: np.ndarray, unit: str, decimals: int) -> str:
+    """"median a unit, p99 b unit, max c unit" of a sample of timings."""
+    v = np.asarray(values, dtype=float)
+    return ", ".join(f"{name} {x:.{decimals}f} {unit}" for name, x in
+                     (("median", np.median(v)), ("p99", np.percentile(v, 99)), ("max", v.max())))
 
 
 def peak_rss_mb() -> float:

@@ -245,7 +245,7 @@ def _benchmark(args: argparse.Namespace) -> int:
 
     from poppy_coach.analysis.assessment import assess
     from poppy_coach.analysis.model import ExerciseModel
-    from poppy_coach.measure import peak_rss_mb
+    from poppy_coach.measure import peak_rss_mb, spread
 
     items = _indexed_recordings(args.index, [args.exercise])[args.exercise]
     correct = [rec for r, rec in items if r["label"] == "correct"]
@@ -270,8 +270,7 @@ def _benchmark(args: argparse.Namespace) -> int:
     print(f"learn {args.exercise}: {learn_seconds:.2f} s ({len(correct)} correct, "
           f"{len(errors)} erroneous recordings; {model.gmm.n_components_} components)")
     print(f"assess: {len(ms)} runs over {len(recordings)} recordings of {frames:.0f} frames "
-          f"on average: median {np.median(ms):.1f} ms, p99 {np.percentile(ms, 99):.1f} ms, "
-          f"max {ms.max():.1f} ms")
+          f"on average: {spread(ms, 'ms', 1)}")
     print(f"memory: peak allocations during one assess {peak / 2**20:.1f} MiB; "
           f"process peak RSS {peak_rss_mb():.0f} MiB")
     return 0

@@ -19,7 +19,7 @@ from poppy_coach.link.receiver import Receiver, ReceiverStats
 from poppy_coach.link.sources.recording import read_any
 from poppy_coach.link.wire import Body, SkeletonFrame, decode, encode
 from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link
-from poppy_coach.measure import peak_rss_mb, rss_mb
+from poppy_coach.measure import peak_rss_mb, rss_mb, spread
 from poppy_coach.paths import SHARED_DATA_DIR
 
 DEFAULT_RECORDING = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-C-0.txt"
@@ -42,8 +42,7 @@ class BenchmarkReport:
         return [
             f"frames: {s.received} received at {self.rate:g} fps, {s.delivered} delivered, "
             f"{s.lost} lost, dropped {dict(s.dropped) or 'none'}",
-            f"latency publish -> on_frame: median {np.median(ms):.3f} ms, "
-            f"p99 {np.percentile(ms, 99):.3f} ms, max {ms.max():.3f} ms",
+            f"latency publish -> on_frame: {spread(ms, 'ms', 3)}",
             f"frame: {self.frame_bytes} bytes, encode {self.encode_us:.1f} us, "
             f"decode {self.decode_us:.1f} us (median)",
             f"receiver process: max RSS {self.rss_max_mb:.1f} MB "
