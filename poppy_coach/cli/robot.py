@@ -7,6 +7,10 @@ import math
 import sys
 import threading
 from pathlib import Path
+from typing import TYPE_CHECKING, Callable
+
+if TYPE_CHECKING:
+    from poppy_coach.robot import Robot
 
 PARTS = ("head", "trunk", "left_arm", "right_arm", "both_arms")  # as poppy_coach.robot.parts
 
@@ -83,9 +87,20 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=robot_benchmark)
 
 
-def _open(args: argparse.Namespace):
-    from poppy_coach.robot import open_robot
-    return open_robot(args.simulator, port=args.port, wrists=args.wrists)
+def _with_robot(args: argparse.Namespace, body: Callable[[Robot], int], **options: object) -> int:
+    """Open the robot of ``args``, run ``body(robot)`` and close it; a robot failure (the bus,
+    a busy robot) is one line on stderr and exit status 1."""
+    from poppy_coach.robot import RobotBusy, RobotError, open_robot
+    try:
+        robot = open_robot(args.simulator, port=args.port, wrists=args.wrists, **options)
+    except RobotError as e:
+        return _robot_failure(e)
+    try:
+        return body(robot)
+    except (RobotError, RobotBusy) as e:
+        return _robot_failure(e)
+    finally:
+        robot.close()
 
 
 def _robot_failure(e: Exception) -> int:
@@ -94,14 +109,11 @@ def _robot_failure(e: Exception) -> int:
 
 
 def teach(args: argparse.Namespace) -> int:
-    from poppy_coach.robot import RobotBusy, RobotError, Teacher, save_move
+    from poppy_coach.robot import Teacher, save_move
     from poppy_coach.robot.moves import check_name
     check_name(args.name)
-    try:
-        robot = _open(args)
-    except RobotError as e:
-        return _robot_failure(e)
-    try:
+
+    def record(robot: Robot) -> int:
         teacher = Teacher(robot, args.parts, rate=args.rate, idle_stop=args.idle_stop,
                           max_duration=args.max_duration).start()
         print(f"Move the robot's {', '.join(args.parts)} now; recording stops after "
@@ -117,16 +129,14 @@ def teach(args: argparse.Namespace) -> int:
         path = save_move(move, args.name, args.motions_dir)
         print(f"saved {path}: {move.duration:.2f} s, {len(move.times)} samples")
         return 0
-    except (RobotError, RobotBusy) as e:
-        return _robot_failure(e)
-    finally:
-        robot.close()
+
+    return _with_robot(args, record)
 
 
 def play(args: argparse.Namespace) -> int:
     from poppy_coach.errors import InputError
     from poppy_coach.phrases import PhraseBook
-    from poppy_coach.robot import ExercisePlayer, MovePlayer, RobotBusy, RobotError, load_move
+    from poppy_coach.robot import ExercisePlayer, MovePlayer, load_move
     from poppy_coach.robot.exercise import exercise_path, load_exercise
     is_exercise = exercise_path(args.name, args.motions_dir).exists()
     if is_exercise:
@@ -136,11 +146,8 @@ def play(args: argparse.Namespace) -> int:
         book = PhraseBook.load(args.lang)
     else:
         move = load_move(args.name, args.motions_dir)
-    try:
-        robot = _open(args)
-    except RobotError as e:
-        return _robot_failure(e)
-    try:
+
+    def run(robot: Robot) -> int:
         if is_exercise:
             def say(phrase: str) -> None:
                 print(f"  [{phrase}] {book.text(phrase) if phrase in book else ''}")
@@ -162,10 +169,8 @@ def play(args: argparse.Namespace) -> int:
             return _robot_failure(handle.error)
         print(f"played {args.name}")
         return 0
-    except (RobotError, RobotBusy) as e:
-        return _robot_failure(e)
-    finally:
-        robot.close()
+
+    return _with_robot(args, run)
 
 
 def import_keraal(args: argparse.Namespace) -> int:
@@ -186,19 +191,16 @@ def motions(args: argparse.Namespace) -> int:
 
 
 def robot_benchmark(args: argparse.Namespace) -> int:
-    from poppy_coach.robot import RobotError, load_move, open_robot
+    from poppy_coach.robot import load_move
     from poppy_coach.robot.benchmark import replay_fidelity
     move = load_move(args.name, args.motions_dir)
-    try:
-        robot = open_robot(args.simulator, port=args.port, wrists=args.wrists, rate=args.rate)
-    except RobotError as e:
-        return _robot_failure(e)
-    try:
+
+    def measure(robot: Robot) -> int:
         figures = replay_fidelity(robot, move, args.speed)
-    finally:
-        robot.close()
-    print(f"replay of {args.name} at speed {args.speed:g}, {args.rate:g} goal updates/s "
-          f"({args.simulator or 'real robot'}):")
-    for key, value in figures.items():
-        print(f"  {key:<26} {value:8.2f}")
-    return 0
+        print(f"replay of {args.name} at speed {args.speed:g}, {args.rate:g} goal updates/s "
+              f"({args.simulator or 'real robot'}):")
+        for key, value in figures.items():
+            print(f"  {key:<26} {value:8.2f}")
+        return 0
+
+    return _with_robot(args, measure, rate=args.rate)
