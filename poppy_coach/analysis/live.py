@@ -45,6 +45,7 @@ from poppy_coach.analysis.frame_geometry import FrameScorer, PoseDistances
 from poppy_coach.analysis.model import (LEVELS, ExerciseModel, Scored, frame_log_likelihood,
                                         level_factors, motion_agreement, with_global_of_parts)
 from poppy_coach.analysis.online_dtw import OnlineDTW
+from poppy_coach.analysis.rest_posture import REST_FRAMES, rest_offset
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
 from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, Joint, Recording, Tracking
@@ -359,7 +360,7 @@ class LiveAssessor:
     def _align(self, i: int) -> list[LiveEvent]:
         """Add frame i to the repetition: alignment, scores, deviation, segment events."""
         k = i % self._ring
-        pose = self._poses[k]
+        pose = self._poses[k] - self._rest
         self._cost_rows[k] = self._distances.row(pose[self._aligned])
         self._aligning = i
         j = self._dtw.push(pose)
@@ -390,12 +391,17 @@ class LiveAssessor:
         self._reached = 0
         self._segment = 0
         self._segment_first = -1
+        self._rest = np.zeros(self._poses.shape[1])
 
     def _begin(self, start: int, now: int) -> list[LiveEvent]:
         """A repetition starts at frame ``start`` (<= now): align the frames since then."""
         self._reset_repetition()
         start = max(start, now - self._ring + 1, 0)
         self._rep_first = start
+        # The trunk's rest posture, from the repetition's first frames (``rest_posture``):
+        # the start is found after the motion crossed its threshold, so they are here.
+        self._rest = rest_offset(self._poses[self._rows(start, min(start + REST_FRAMES - 1,
+                                                                    now))])
         self._rep_start_t = float(self._times[start % self._ring])
         self._segment_first = start
         self._next_align = start
@@ -416,6 +422,10 @@ class LiveAssessor:
 
     def _rows(self, first: int, last: int) -> np.ndarray:
         return np.arange(first, last + 1) % self._ring
+
+    def _relative(self, rows: np.ndarray) -> np.ndarray:
+        """The poses of ``rows``, the trunk relative to the repetition's rest (as offline)."""
+        return self._poses[rows] - self._rest
 
     def _hidden(self, rows: np.ndarray, level: int) -> np.ndarray | None:
         """Frames where the level's joints were occluded, to leave out; None when too few
@@ -448,7 +458,8 @@ class LiveAssessor:
             return
         rows = self._rows(self._scored_next, last)
         j = self._ideal_index[rows]
-        points = np.concatenate([self.model.ideal_times[j][:, None], self._poses[rows]], axis=1)
+        points = np.concatenate([self.model.ideal_times[j][:, None], self._relative(rows)],
+                                axis=1)
         self._frame_scores[rows, 0] = (self._segment_scorer.batch(points)[:, 0]
                                        + self._time_terms[j, 0])
         self._scored_next = last + 1
@@ -476,13 +487,14 @@ class LiveAssessor:
         alignment = dtw.align_costs(self._cost_rows[rows], model.band, open_end=True)
         j = alignment.index_of_x(len(rows))
         times = model.ideal_times[j]
-        points = np.concatenate([times[:, None], self._poses[rows]], axis=1)
+        poses = self._relative(rows)
+        points = np.concatenate([times[:, None], poses], axis=1)
         frame_scores = self._scorer.batch(points) + self._time_terms[j]
         self._ideal_index[rows] = j
         self._frame_scores[rows] = frame_scores
         return Scored(0, alignment, j, times, frame_scores, len(model.ideal_times),
                       self.positions_only,
-                      motion_agreement(self._poses[rows], model.ideal_means, alignment.path))
+                      motion_agreement(poses, model.ideal_means, alignment.path))
 
     def _end(self, end: int) -> list[LiveEvent]:
         first = self._rep_first
@@ -520,7 +532,7 @@ class LiveAssessor:
     def _error(self, rows: np.ndarray, scored: Scored) -> dict | None:
         """The model's classifier on the repetition's frames (``assessment.recognise_error``,
         as offline), if it names an error confidently enough."""
-        report = recognise_error(self.model, self._poses[rows], scored, self._advice,
+        report = recognise_error(self.model, self._relative(rows), scored, self._advice,
                                  self.language)
         if report is None or report.label == UNKNOWN:
             return None

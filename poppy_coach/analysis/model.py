@@ -2,7 +2,9 @@
 
 Learning (``ExerciseModel.fit``):
  1. pose features of each demonstration (``features``), trimmed to start ``START_MARGIN``
-    frames before the motion value first crosses its threshold (Otsu on the demos);
+    frames before the motion value first crosses its threshold (Otsu on the demos), the
+    trunk taken relative to its posture at rest (``rest_posture``; so is every recording
+    scored, from its own start);
  2. DTW alignment of every demonstration to the medoid one (geodesic cost, band): the demos
     share one time line t in [0, 1];
  3. a Riemannian GMM over (t, pose) on R x (S^3 x R^3)^11 (``gmm``);
@@ -49,14 +51,15 @@ from poppy_coach.analysis.features import (BODY_PART_NAMES, FEATURE_JOINTS, POSE
                                            recording_features, time_pose_manifold, with_time)
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.gmr import gmr
+from poppy_coach.analysis.rest_posture import from_rest
 from poppy_coach.analysis.skeleton import BODY_PARTS, Recording
 from poppy_coach.errors import ModelError
 from poppy_coach.fileio import atomic_write_bytes
 
 MODEL_FORMAT = "poppy-coach-exercise-model"
-# 3: calibration folds by subject, motion agreement (another movement); 2: calibration over
+# 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by subject, motion agreement (another movement); 2: calibration over
 # alignment pairs, open-end alignment.
-MODEL_VERSION = 3
+MODEL_VERSION = 4
 LEVELS: tuple[str, ...] = ("global",) + BODY_PART_NAMES
 DEFAULT_COMPONENTS = 6
 # Covariance regularisation, in the features' units (radians, spine lengths): about the
@@ -410,7 +413,7 @@ def level_percents(calibration: Calibration, scored: Scored) -> dict[str, float]
 # `poppy-coach cross-subject --one-person --index ../shared/data/uiprmd/index.csv`
 # (docs/analysis.md). A model learned from one person grants it to every pair, so that its
 # tolerance is that of a new person, not of the demonstrator repeating himself.
-ONE_PERSON_ALLOWANCE = 2.7
+ONE_PERSON_ALLOWANCE = 2.3
 
 
 def calibration_from(loo: list[Scored], train: np.ndarray | None = None,
@@ -514,7 +517,7 @@ class ExerciseModel:
                   for x, r in zip(demos, correct)]
         threshold = segmentation.otsu_threshold(np.concatenate(values))
         starts = [segmentation.start_frame(v, threshold) for v in values]
-        trimmed = [x[s:] for x, s in zip(demos, starts)]
+        trimmed = [from_rest(x[s:]) for x, s in zip(demos, starts)]
         aligner = DemoAligner(trimmed, band)
         everyone = list(range(len(trimmed)))
         core = _fit_core(aligner, everyone, n_components, reg_covar)
@@ -605,8 +608,9 @@ class ExerciseModel:
         """``score`` with another fit's GMM and ideal movement (the evaluation's folds).
         A recording with derived orientations is scored on its positions only."""
         poses = features(recording)
-        return poses, _score(core, poses, self.start_frame(recording, poses), self.band,
-                             recording.orientations_derived)
+        start = self.start_frame(recording, poses)
+        poses = from_rest(poses, start)
+        return poses, _score(core, poses, start, self.band, recording.orientations_derived)
 
     def calibration_for(self, scored: Scored) -> Calibration:
         """The calibration of the kind of scores (all factors, or positions only)."""
