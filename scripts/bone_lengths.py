@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 
 from poppy_coach.analysis.features import spine_length
-from poppy_coach.analysis.skeleton import PARENT, UPPER_BODY, Joint
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import PARENT, UPPER_BODY, Joint
 
 
 def people(root: Path) -> list[tuple[str, Path]]:

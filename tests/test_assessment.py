@@ -67,7 +67,7 @@ def test_start_detection_skips_a_still_lead_in(model_file):
     model = ExerciseModel.load(model_file)
     rec = read_recording(KERAAL / "G3-CTK-C-1.txt.gz")
     import numpy as np
-    from poppy_coach.analysis.skeleton import Recording
+    from poppy_coach.skeleton.recording import Recording
     lead = 40
     idx = np.concatenate([np.zeros(lead, dtype=int), np.arange(rec.n_frames)])
     padded = Recording(np.arange(len(idx)) / 20.0, rec.positions[idx], rec.orientations[idx],
@@ -192,8 +192,8 @@ def test_cli_bad_index_names_file_and_row(tmp_path):
 def test_derived_orientations_are_scored_on_positions(model_file):
     """A position-only source (orientations derived: Kinect's bone axes, not its twist) is
     scored on the positions, with their own calibration, and gets no error advice."""
-    from poppy_coach.analysis.orientation import derive_orientations
-    from poppy_coach.analysis.skeleton import Recording
+    from poppy_coach.skeleton.orientation import derive_orientations
+    from poppy_coach.skeleton.recording import Recording
 
     model = ExerciseModel.load(model_file)
 

@@ -7,12 +7,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.skeleton import N_JOINTS
 from poppy_coach.phrases import LANGUAGES, PhraseBook
 from poppy_coach.session.coach import (
     Coach, CoachSettings, Cue, DemoDone, ExercisePlan, Feedback, Frame, HostBack, HostLost,
     Press, Remote, SafetyStop, State, body_in_view, choose_feedback)
 from poppy_coach.session.runner import MAX_QUEUED_FRAMES, CoachRunner
+from poppy_coach.skeleton.joints import N_JOINTS
 
 from poppy_coach.analysis.live import RepetitionEnded, RepetitionStarted
 from poppy_coach.errors import InputError

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis import features as F
-from poppy_coach.analysis.skeleton import BODY_PARTS, UPPER_BODY, Joint
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import BODY_PARTS, UPPER_BODY, Joint
 
 DATA = Path(__file__).parent / "data"
 

@@ -9,10 +9,10 @@ from sklearn.mixture import GaussianMixture
 
 from poppy_coach.analysis.gmm import RiemannianGMM, n_parameters
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
-from poppy_coach.analysis.quaternion import make_sign_continuous
-from poppy_coach.analysis.skeleton import UPPER_BODY, Joint
 from poppy_coach.errors import ModelError
 from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.skeleton.joints import UPPER_BODY, Joint
+from poppy_coach.skeleton.quaternion import make_sign_continuous
 
 KERAAL = SHARED_DATA_DIR / "keraal" / "kinect"
 SMALL = ProductManifold([Euclidean(1), Sphere3(), Euclidean(3)])

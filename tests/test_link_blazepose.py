@@ -9,8 +9,6 @@ import json
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.orientation import bone_axis_error_degrees
-from poppy_coach.analysis.skeleton import Joint, Recording
 from poppy_coach.errors import RecordingError
 from poppy_coach.link.sources.blazepose import (LANDMARKS, NECK_FRACTION, SPINE_MID_FRACTION,
                                                kinect_positions, mirror_image, read_blazepose,
@@ -18,6 +16,9 @@ from poppy_coach.link.sources.blazepose import (LANDMARKS, NECK_FRACTION, SPINE_
 from poppy_coach.link.sources.recording import read_any
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import Joint
+from poppy_coach.skeleton.orientation import bone_axis_error_degrees
+from poppy_coach.skeleton.recording import Recording
 
 KERAAL = SHARED_DATA_DIR / "keraal"
 ARM_BONES = [(Joint.ShoulderLeft, Joint.ElbowLeft), (Joint.ElbowLeft, Joint.WristLeft),

@@ -10,8 +10,6 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.orientation import bone_axis_error_degrees
-from poppy_coach.analysis.skeleton import END_JOINTS, N_JOINTS, Joint
 from poppy_coach.errors import InputError
 from poppy_coach.link.sources import RecordingSource, open_source
 from poppy_coach.link.sources.azure import AZURE_FOR_KINECT, azure_body
@@ -20,6 +18,8 @@ from poppy_coach.link.sources.kinect2 import kinect2_body
 from poppy_coach.link.sources.webcam import webcam_body
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import END_JOINTS, N_JOINTS, Joint
+from poppy_coach.skeleton.orientation import bone_axis_error_degrees
 
 KERAAL = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-E1B1-0.txt"
 BLAZEPOSE = SHARED_DATA_DIR / "keraal" / "blazepose" / "CTK" / "G3-CTK-E1B1-0.txt"

@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 import zenoh
 
-from poppy_coach.analysis.skeleton import N_JOINTS, Tracking
 from poppy_coach.errors import InputError
 from poppy_coach.link.host import Host
 from poppy_coach.link.receiver import Receiver, ReceiverSettings
@@ -27,6 +26,7 @@ from poppy_coach.link.zenoh_session import (free_tcp_port, loopback_link, open_s
                                             skeleton_key)
 from poppy_coach.paths import PROJECT_DIR, SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import N_JOINTS, Tracking
 
 KERAAL = SHARED_DATA_DIR / "keraal" / "kinect" / "RTK" / "G3-RTK-C-1.txt"
 WAIT = 10.0  # generous bound for events that normally take milliseconds

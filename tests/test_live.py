@@ -14,9 +14,9 @@ from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, Repetition
                                        SegmentBoundary, SegmentScored, compare_with_offline,
                                        stream_recording)
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.analysis.skeleton import BODY_PARTS, Tracking
 from poppy_coach.errors import ModelError, RecordingError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
+from poppy_coach.skeleton.joints import BODY_PARTS, Tracking
 
 KERAAL = SHARED_DATA_DIR / "keraal"
 pytestmark = [pytest.mark.needs_data,
@@ -236,7 +236,7 @@ def test_frame_scorer_equals_the_gmm_scores():
 @pytest.mark.parametrize("name", ["CTK-C-1.txt", "RTK-E1B1-0.txt"])
 def test_positions_only_agrees_with_the_offline_position_scores(name):
     # A source without orientations (webcam, BlazePose): they are derived from positions.
-    from poppy_coach.analysis.orientation import derive_orientations
+    from poppy_coach.skeleton.orientation import derive_orientations
 
     row = next(r for r in ROWS if r["file"].endswith(name))
     model = model_for(row["exercise"])

@@ -6,7 +6,8 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3, qmul
+from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
+from poppy_coach.skeleton.quaternion import qmul
 
 # Time, then two joints as (quaternion, position): the layout the model uses, shortened.
 M = ProductManifold([Euclidean(1), Sphere3(), Euclidean(3), Sphere3(), Euclidean(3)])
@@ -212,16 +213,16 @@ def test_transport_mixture_covariance_matches_dense_transport():
 
 
 def test_quaternion_product_matrix_is_the_written_out_one_in_c_order():
-    """_left_matrix gathers the components: the same values as writing L(a) out (signed
+    """left_matrix gathers the components: the same values as writing L(a) out (signed
     zeros too) and the same C layout, so products with it sum in the same order."""
-    from poppy_coach.analysis.manifold import _left_matrix
+    from poppy_coach.skeleton.quaternion import left_matrix
 
     a = np.random.default_rng(3).normal(size=(5, 11, 4))
     a[0, 0] = [0.0, -0.0, 0.0, -0.0]
     w, x, y, z = np.moveaxis(a, -1, 0)
     written = np.stack([np.stack(row, axis=-1) for row in
                         ((w, -x, -y, -z), (x, w, -z, y), (y, z, w, -x), (z, -y, x, w))], axis=-2)
-    got = _left_matrix(a)
+    got = left_matrix(a)
     assert np.array_equal(got, written) and np.array_equal(np.signbit(got), np.signbit(written))
     assert got.flags.c_contiguous
     b = np.random.default_rng(4).normal(size=(5, 11, 4))

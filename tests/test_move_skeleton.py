@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis.features import body_yaw, face_sensor, spine_length
-from poppy_coach.analysis.orientation import bone_axis_error_degrees
-from poppy_coach.analysis.skeleton import END_JOINTS, PARENT, UPPER_BODY, Joint
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.robot.exercise import Exercise, Step, load_exercise
 from poppy_coach.robot.move_skeleton import (HUMAN_BONES, RATE, demonstrations,
                                              exercise_timeline, move_timeline,
                                              timeline_recording)
 from poppy_coach.robot.moves import load_move
+from poppy_coach.skeleton.joints import END_JOINTS, PARENT, UPPER_BODY, Joint
+from poppy_coach.skeleton.orientation import bone_axis_error_degrees
 
 KERAAL = SHARED_DATA_DIR / "keraal"
 KIMORE = SHARED_DATA_DIR / "kimore"

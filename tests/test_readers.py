@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.orientation import bone_axis_error_degrees, derive_orientations
-from poppy_coach.analysis.quaternion import to_matrix
-from poppy_coach.analysis.skeleton import END_JOINTS, MIN_FRAMES, N_JOINTS, Joint
 from poppy_coach.errors import RecordingError
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
 from poppy_coach.recordings.native import RecordingWriter, write_recording
+from poppy_coach.skeleton.joints import END_JOINTS, N_JOINTS, Joint
+from poppy_coach.skeleton.orientation import bone_axis_error_degrees, derive_orientations
+from poppy_coach.skeleton.quaternion import to_matrix
+from poppy_coach.skeleton.recording import MIN_FRAMES
 
 DATA = Path(__file__).parent / "data"
 KERAAL = DATA / "keraal" / "G3-CTK-C-0.txt.gz"

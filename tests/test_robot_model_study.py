@@ -47,8 +47,8 @@ def test_derived_orientations_are_not_kinects():
 
     import numpy as np
 
-    from poppy_coach.analysis.orientation import derive_orientations
-    from poppy_coach.analysis.skeleton import UPPER_BODY
+    from poppy_coach.skeleton.joints import UPPER_BODY
+    from poppy_coach.skeleton.orientation import derive_orientations
     from poppy_coach.recordings import read_recording
 
     angles = []

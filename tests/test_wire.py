@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 from hypothesis import given, strategies as st
 
-from poppy_coach.analysis.skeleton import N_JOINTS, Tracking
 from poppy_coach.link import wire
 from poppy_coach.link.wire import Body, FrameError, decode, encode
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import N_JOINTS, Tracking
 
 KERAAL = SHARED_DATA_DIR / "keraal" / "kinect" / "ELK" / "G3-ELK-C-0.txt"
 

@@ -21,7 +21,7 @@ from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, split_label
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored
 from poppy_coach.analysis.segmentation import STRATEGIES
-from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.skeleton.recording import Recording
 
 _GLOBAL = LEVELS.index("global")
 

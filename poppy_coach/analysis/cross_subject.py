@@ -18,7 +18,7 @@ import numpy as np
 
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import LEVELS, ExerciseModel
-from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
 

@@ -25,7 +25,7 @@ import numpy as np
 from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import LEVELS, ExerciseModel, calibration_from, level_percents
-from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.skeleton.recording import Recording
 
 ARMS = ("left_arm", "right_arm")
 

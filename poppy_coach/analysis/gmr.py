@@ -19,6 +19,7 @@ import numpy as np
 
 from poppy_coach.analysis.gmm import RiemannianGMM, single_thread_blas
 from poppy_coach.analysis.manifold import ProductManifold
+from poppy_coach.skeleton import quaternion
 
 log = logging.getLogger(__name__)
 
@@ -52,15 +53,12 @@ def gmr_output_manifold(gmm: RiemannianGMM, input_factor: int = 0) -> ProductMan
 
 def _sign_continuous(manifold: ProductManifold, x: np.ndarray) -> np.ndarray:
     """Flip output quaternions along the query axis so consecutive ones have a positive dot
-    (same rotations; easier to plot and to compare). Vectorised by a cumulative product."""
+    (same rotations; easier to plot and to compare)."""
     idx = manifold.sphere_ambient_index
-    if not idx.size or len(x) < 2:
+    if not idx.size:
         return x
-    q = x[:, idx]  # (M, J, 4)
-    step = np.where(np.sum(q[1:] * q[:-1], axis=-1) < 0, -1.0, 1.0)
-    signs = np.concatenate([np.ones((1, q.shape[1])), np.cumprod(step, axis=0)])
     x = x.copy()
-    x[:, idx] = q * signs[..., None]
+    x[:, idx] = quaternion.make_sign_continuous(x[:, idx])
     return x
 
 

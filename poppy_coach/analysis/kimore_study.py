@@ -30,7 +30,7 @@ from poppy_coach.analysis.features import pose_manifold, recording_features
 from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded, stream_recording
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.repetitions import split_cycles
-from poppy_coach.analysis.skeleton import Recording
+from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
 

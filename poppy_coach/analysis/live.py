@@ -47,8 +47,9 @@ from poppy_coach.analysis.model import (LEVELS, ExerciseModel, Scored, frame_log
 from poppy_coach.analysis.online_dtw import OnlineDTW
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
-from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, Joint, Recording, Tracking
 from poppy_coach.errors import RecordingError
+from poppy_coach.skeleton.joints import BODY_PARTS, N_JOINTS, Joint, Tracking
+from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
 

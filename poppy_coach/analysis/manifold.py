@@ -27,6 +27,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from poppy_coach.skeleton.quaternion import left_matrix, qconj, qmul
+
 _SPHERE3_CODE = -3  # signature code of an S^3 factor (Euclidean factors use their dim)
 
 
@@ -70,34 +72,6 @@ class Sphere3:
 # Quaternion kernels on (..., 4) and tangent kernels on (..., 3) arrays.
 
 
-# L(a) = [[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]] for a = (w, x, y, z):
-# L(a)[i, k] = _L_SIGN[i, k] * a[_L_INDEX[i, k]].
-_L_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
-_L_SIGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=float)
-
-
-def _left_matrix(a: np.ndarray) -> np.ndarray:
-    """(..., 4, 4) matrix L(a) with a * b = L(a) @ b.
-
-    One gather and one product by +-1 (exact, signed zeros included: the same values as
-    stacking w, -x, ... component by component, which cost five np.stack calls)."""
-    return np.multiply(a[..., _L_INDEX], _L_SIGN, order="C")  # C order, as np.stack gave
-
-
-def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (..., 4) quaternions (w, x, y, z), broadcasting.
-
-    Written as L(a) @ b through einsum: several times faster than component arithmetic on
-    strided views for the (K, N, J, 4) batches of the GMM.
-    """
-    return np.einsum("...ij,...j->...i", _left_matrix(a), b)
-
-
-def qconj(q: np.ndarray) -> np.ndarray:
-    """Conjugate (the inverse of a unit quaternion)."""
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
 def _norm(v: np.ndarray) -> np.ndarray:
     return np.sqrt(np.einsum("...i,...i->...", v, v))
 
@@ -134,7 +108,7 @@ def s3_log_outer(points_t: np.ndarray, bases: np.ndarray) -> np.ndarray:
     bases (K, J, 4) -> (K, J, 3, N). Same values as s3_log; the product is one stacked
     (4 x 4) @ (4 x N) matmul per base and factor, and the component rows are contiguous:
     about 4x faster than the broadcast form on the GMM's (K, N, J) batches."""
-    r = _left_matrix(qconj(bases)) @ points_t[None]  # (K, J, 4, N)
+    r = left_matrix(qconj(bases)) @ points_t[None]  # (K, J, 4, N)
     v = r[:, :, 1:]
     nv = np.sqrt(v[:, :, 0] ** 2 + v[:, :, 1] ** 2 + v[:, :, 2] ** 2)
     return v * _log_scale(r[:, :, 0], nv)[:, :, None]

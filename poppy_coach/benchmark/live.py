@@ -27,8 +27,8 @@ import numpy as np
 
 from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.benchmark.stats import Spread, rss_mb
+from poppy_coach.skeleton.recording import Recording
 
 if TYPE_CHECKING:
     from poppy_coach.benchmark.loopback import LoopbackRun

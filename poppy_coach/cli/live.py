@@ -110,9 +110,9 @@ def _live_agreement(args: argparse.Namespace) -> int:
     import numpy as np
 
     from poppy_coach.analysis.live import compare_with_offline
-    from poppy_coach.analysis.orientation import derive_orientations
     from poppy_coach.recordings import read_recording
     from poppy_coach.session.models import model_path
+    from poppy_coach.skeleton.orientation import derive_orientations
 
     rows = read_csv(args.index, ("file", "exercise"))
     models = {}  # exercise -> ExerciseModel, loaded when first needed

@@ -25,10 +25,10 @@ from typing import Callable
 import numpy as np
 import zenoh
 
-from poppy_coach.analysis.skeleton import Joint, Tracking
 from poppy_coach.config import LinkConfig
 from poppy_coach.link.wire import Body, FrameError, SkeletonFrame, WireFrame, decode
 from poppy_coach.link.zenoh_session import host_token_pattern, open_session, skeleton_key
+from poppy_coach.skeleton.joints import Joint, Tracking
 
 log = logging.getLogger(__name__)
 

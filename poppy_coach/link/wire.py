@@ -26,8 +26,8 @@ from typing import Sequence
 
 import numpy as np
 
-from poppy_coach.analysis.skeleton import N_JOINTS, Tracking
 from poppy_coach.errors import InputError
+from poppy_coach.skeleton.joints import N_JOINTS, Tracking
 
 MAGIC = b"PCSK"
 VERSION = 1

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.recordings.keraal import read_keraal
 from poppy_coach.recordings.kimore import is_kimore, read_kimore
 from poppy_coach.recordings.native import is_native, read_native
 from poppy_coach.recordings.table import read_text
+from poppy_coach.skeleton.recording import Recording
 
 
 def read_recording(path: str | Path, text: str | None = None) -> Recording:

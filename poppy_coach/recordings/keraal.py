@@ -11,9 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.orientation import fill_missing_orientations
-from poppy_coach.analysis.skeleton import N_JOINTS, Recording, Tracking
 from poppy_coach.recordings.table import parse_rows, read_text
+from poppy_coach.skeleton.joints import N_JOINTS, Tracking
+from poppy_coach.skeleton.orientation import fill_missing_orientations
+from poppy_coach.skeleton.recording import Recording
 
 KERAAL_FRAME_RATE = 20.0
 COLUMNS = N_JOINTS * 7

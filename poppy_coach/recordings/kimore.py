@@ -11,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.orientation import fill_missing_orientations
-from poppy_coach.analysis.skeleton import N_JOINTS, Recording
 from poppy_coach.errors import RecordingError
 from poppy_coach.recordings.table import parse_rows, read_text
+from poppy_coach.skeleton.joints import N_JOINTS
+from poppy_coach.skeleton.orientation import fill_missing_orientations
+from poppy_coach.skeleton.recording import Recording
 
 _BODY = N_JOINTS * 4
 _TICKS_PER_SECOND = 1e7

@@ -18,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.orientation import fill_missing_orientations
-from poppy_coach.analysis.skeleton import JOINT_NAMES, N_JOINTS, Recording
 from poppy_coach.errors import RecordingError
 from poppy_coach.fileio import DurableAppender, atomic_write_text
 from poppy_coach.recordings.table import read_text
+from poppy_coach.skeleton.joints import JOINT_NAMES, N_JOINTS
+from poppy_coach.skeleton.orientation import fill_missing_orientations
+from poppy_coach.skeleton.recording import Recording
 
 FORMAT = "poppy-coach-recording"
 VERSION = 1

@@ -24,11 +24,11 @@ import numpy as np
 from poppy_coach.analysis.evaluation import ExerciseResult, Row, evaluate_exercise
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.analysis.orientation import derive_orientations
-from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.paths import MOTIONS_DIR
 from poppy_coach.robot.exercise import load_exercise
 from poppy_coach.robot.move_skeleton import demonstrations
+from poppy_coach.skeleton.orientation import derive_orientations
+from poppy_coach.skeleton.recording import Recording
 
 ROBOT_DEMOS = 5
 

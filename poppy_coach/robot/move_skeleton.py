@@ -24,13 +24,14 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.orientation import derive_orientations
-from poppy_coach.analysis.skeleton import N_JOINTS, PARENT, Joint, Recording, Tracking
 from poppy_coach.paths import MOTIONS_DIR
 from poppy_coach.robot.exercise import Exercise
 from poppy_coach.robot.kinematics import KinematicTree, poppy_torso_urdf, read_urdf, urdf_angles
 from poppy_coach.robot.moves import Move, load_move
 from poppy_coach.robot.player import transformed
+from poppy_coach.skeleton.joints import N_JOINTS, PARENT, Joint, Tracking
+from poppy_coach.skeleton.orientation import derive_orientations
+from poppy_coach.skeleton.recording import Recording
 
 RATE = 10.0  # Hz: KERAAL's keyframes are 0.2 s apart; twice that rate loses nothing
 APPROACH_SPEED = 30.0  # deg/s, the robot's default approach between steps (robot.Robot)

@@ -35,8 +35,8 @@ from typing import Any, Callable, Iterable, Protocol
 import numpy as np
 
 from poppy_coach.analysis.live import LiveEvent, RepetitionEnded, RepetitionStarted
-from poppy_coach.analysis.skeleton import UPPER_BODY
 from poppy_coach.errors import InputError
+from poppy_coach.skeleton.joints import UPPER_BODY
 
 log = logging.getLogger(__name__)
 

@@ -34,7 +34,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.config import (ButtonConfig, Config, ExerciseEntry, RecordsConfig, RobotConfig,
                                 SessionConfig, VoiceConfig)
 from poppy_coach.errors import InputError
@@ -42,6 +41,7 @@ from poppy_coach.paths import DATA_DIR, SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
 from poppy_coach.session.coach import CoachSettings, State
 from poppy_coach.session.patient import SimulatedPatient
+from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
 

@@ -12,9 +12,9 @@ from __future__ import annotations
 import threading
 from typing import Callable, Iterator, Sequence
 
-from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.link.sources.base import Capture
 from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.recording import Recording
 
 PATIENT_BODY_ID = 7
 

@@ -25,13 +25,14 @@ from pathlib import Path
 import numpy as np
 
 from poppy_coach.analysis.features import BODY_PART_NAMES
-from poppy_coach.analysis.skeleton import UPPER_BODY, Recording
 from poppy_coach.errors import InputError
 from poppy_coach.recordings import read_recording
 from poppy_coach.recordings.native import write_recording
 from poppy_coach.robot.moves import keep_previous
 from poppy_coach.session.library import ExerciseLibrary
 from poppy_coach.session.programme import Programme
+from poppy_coach.skeleton.joints import UPPER_BODY
+from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
 

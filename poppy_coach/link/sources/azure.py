@@ -12,9 +12,9 @@ from typing import Iterator
 
 import numpy as np
 
-from poppy_coach.analysis.skeleton import N_JOINTS, Joint, Tracking
 from poppy_coach.link.sources.base import Capture, body_from_positions, import_extra
 from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.joints import N_JOINTS, Joint, Tracking
 
 AZURE_JOINTS = 32
 # Kinect v2 joint <- Azure Kinect joint (k4abt_joint_id_t numbers).

@@ -9,9 +9,9 @@ from typing import Iterator, Protocol
 
 import numpy as np
 
-from poppy_coach.analysis.orientation import fill_missing_orientations
 from poppy_coach.errors import InputError
 from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.orientation import fill_missing_orientations
 
 
 @dataclass(frozen=True, eq=False)

@@ -20,11 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.orientation import derive_orientations
-from poppy_coach.analysis.skeleton import N_JOINTS, Joint, Recording, Tracking
 from poppy_coach.errors import RecordingError
 from poppy_coach.recordings.keraal import KERAAL_FRAME_RATE
 from poppy_coach.recordings.table import read_text
+from poppy_coach.skeleton.joints import N_JOINTS, Joint, Tracking
+from poppy_coach.skeleton.orientation import derive_orientations
+from poppy_coach.skeleton.recording import Recording
 
 LANDMARKS: tuple[str, ...] = (
     "nose", "left_eye_inner", "left_eye", "left_eye_outer", "right_eye_inner", "right_eye",

@@ -12,9 +12,9 @@ from typing import Any, Iterator
 
 import numpy as np
 
-from poppy_coach.analysis.skeleton import N_JOINTS
 from poppy_coach.link.sources.base import Capture, import_extra
 from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.joints import N_JOINTS
 
 TICKS_PER_SECOND = 10_000_000  # the SDK's relative_time is in 100 ns ticks
 

@@ -5,12 +5,12 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterator, Sequence
 
-from poppy_coach.analysis.skeleton import Recording
 from poppy_coach.link.sources.base import Capture
 from poppy_coach.link.wire import Body
 from poppy_coach.recordings import read_recording
 from poppy_coach.recordings.kimore import is_kimore
 from poppy_coach.recordings.table import read_text
+from poppy_coach.skeleton.recording import Recording
 
 RECORDED_BODY_ID = 1  # the recordings hold one person
 

@@ -12,8 +12,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from poppy_coach.analysis import quaternion
-from poppy_coach.analysis.skeleton import END_JOINTS, PARENT, Joint, N_JOINTS
+from poppy_coach.skeleton import quaternion
+from poppy_coach.skeleton.joints import END_JOINTS, PARENT, Joint, N_JOINTS
 
 # Parents before children, so that each joint's frame is built on its parent's.
 _ORDER: tuple[Joint, ...] = (
