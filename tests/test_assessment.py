@@ -247,3 +247,17 @@ def test_cli_assess_in_french_translates_every_line(model_file):
                                           if line.startswith(str(KERAAL)) else line)), line
     assert "bras gauche" in fr[0] and "maintien" in fr[3]
     assert default_advice().sentence("CTK", "E1", "left_arm", "fr") in fr[4]
+
+
+def test_cli_assess_reads_a_blazepose_file(model_file):
+    """``assess`` reads what ``host`` replays: one reader, KERAAL's BlazePose JSON included
+    (MediaPipe seeing the same correct execution as G3-CTK-C-0's Kinect)."""
+    path = KERAAL / "blazepose" / "G3-CTK-C-0.txt.gz"
+    rec = read_recording(path)
+    assert rec.meta["format"] == "blazepose" and rec.orientations_derived
+    done = _cli("assess", model_file, path, "--json")
+    assert done.returncode == 0, done.stderr
+    j = json.loads(done.stdout)
+    assert j["file"] == str(path) and j["frames"] == rec.n_frames
+    _check_schema(j)
+    assert j["error"] is None  # positions only: no error advice

@@ -10,12 +10,11 @@ import numpy as np
 import pytest
 
 from poppy_coach.errors import RecordingError
-from poppy_coach.link.sources.blazepose import (LANDMARKS, NECK_FRACTION, SPINE_MID_FRACTION,
-                                               kinect_positions, mirror_image, read_blazepose,
-                                               tracking_states)
-from poppy_coach.link.sources.recording import read_any
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.recordings.blazepose import (LANDMARKS, NECK_FRACTION, SPINE_MID_FRACTION,
+                                               kinect_positions, mirror_image, read_blazepose,
+                                               tracking_states)
 from poppy_coach.skeleton.joints import Joint
 from poppy_coach.skeleton.orientation import bone_axis_error_degrees
 from poppy_coach.skeleton.recording import Recording
@@ -104,7 +103,7 @@ def test_blazepose_skeletons_are_valid_kinect_recordings(measured):
         # derived orientations follow Kinect's convention: y axis along each bone
         assert np.nanmax(bone_axis_error_degrees(rec.positions, rec.orientations)) < 1e-3
         assert np.median(rec.positions[:, Joint.Head, 1] - rec.positions[:, Joint.Neck, 1]) > 0
-        assert read_any(KERAAL / m["row"]["blazepose"]).n_frames == rec.n_frames
+        assert read_recording(KERAAL / m["row"]["blazepose"]).n_frames == rec.n_frames
 
 
 def test_keraal_videos_are_mirror_images(measured):

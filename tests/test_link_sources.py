@@ -13,11 +13,11 @@ import pytest
 from poppy_coach.errors import InputError
 from poppy_coach.link.sources import RecordingSource, open_source
 from poppy_coach.link.sources.azure import AZURE_FOR_KINECT, azure_body
-from poppy_coach.link.sources.blazepose import LANDMARKS
 from poppy_coach.link.sources.kinect2 import kinect2_body
 from poppy_coach.link.sources.webcam import webcam_body
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.recordings.blazepose import LANDMARKS
 from poppy_coach.skeleton.joints import END_JOINTS, N_JOINTS, Joint
 from poppy_coach.skeleton.orientation import bone_axis_error_degrees
 

@@ -14,9 +14,9 @@ from poppy_coach.benchmark.loopback import LoopbackRun, loopback_run
 from poppy_coach.benchmark.stats import Spread
 from poppy_coach.errors import InputError
 from poppy_coach.link.receiver import ReceiverStats
-from poppy_coach.link.sources.recording import read_any
 from poppy_coach.link.wire import Body, decode, encode
 from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.recordings import read_recording
 
 DEFAULT_RECORDING = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-C-0.txt"
 
@@ -76,7 +76,7 @@ def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
     path = Path(recording) if recording else DEFAULT_RECORDING
     if not path.is_file():
         raise InputError(path, "recording not found (give one with --recording)")
-    rec = read_any(path)
+    rec = read_recording(path)
     with tempfile.TemporaryDirectory(prefix="link-benchmark-") as scratch:
         run = loopback_run(path, frame_rate=rec.frame_rate, rate=rate, seconds=seconds,
                            secure_dir=Path(scratch) if secure else None)

@@ -11,12 +11,12 @@ from typing import Sequence
 
 from poppy_coach.errors import InputError
 from poppy_coach.link.sources.base import Capture, Source, body_from_positions
-from poppy_coach.link.sources.recording import RecordingSource, read_any
+from poppy_coach.link.sources.recording import RecordingSource
 
 SENSORS = ("kinect2", "azure", "webcam")
 
 __all__ = ["Capture", "Source", "RecordingSource", "body_from_positions", "open_source",
-           "read_any", "SENSORS"]
+           "SENSORS"]
 
 
 def open_source(specs: Sequence[str], *, loop: bool = False,

@@ -1,4 +1,4 @@
-"""Replay of recording files (KERAAL, KIMORE, native, KERAAL's BlazePose JSON)."""
+"""Replay of recording files (any format ``recordings.read_recording`` reads)."""
 
 from __future__ import annotations
 
@@ -8,23 +8,9 @@ from typing import Iterator, Sequence
 from poppy_coach.link.sources.base import Capture
 from poppy_coach.link.wire import Body
 from poppy_coach.recordings import read_recording
-from poppy_coach.recordings.kimore import is_kimore
-from poppy_coach.recordings.table import read_text
 from poppy_coach.skeleton.recording import Recording
 
 RECORDED_BODY_ID = 1  # the recordings hold one person
-
-
-def read_any(path: str | Path) -> Recording:
-    """A recording file of any supported format, BlazePose JSON included (read once)."""
-    from poppy_coach.link.sources.blazepose import is_blazepose, read_blazepose
-
-    if is_kimore(path):  # a triple of files, which its reader opens
-        return read_recording(path)
-    text = read_text(path)
-    if is_blazepose(text):
-        return read_blazepose(path, text=text)
-    return read_recording(path, text)
 
 
 class RecordingSource:
@@ -45,7 +31,7 @@ class RecordingSource:
 
     @classmethod
     def from_files(cls, paths: Sequence[str | Path], *, loop: bool = False) -> "RecordingSource":
-        return cls([read_any(p) for p in paths], loop=loop)
+        return cls([read_recording(p) for p in paths], loop=loop)
 
     def captures(self) -> Iterator[Capture]:
         offset = 0.0

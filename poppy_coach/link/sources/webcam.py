@@ -15,8 +15,8 @@ import numpy as np
 
 from poppy_coach.errors import InputError
 from poppy_coach.link.sources.base import Capture, body_from_positions, import_extra
-from poppy_coach.link.sources.blazepose import kinect_positions, tracking_states, world_to_camera
 from poppy_coach.link.wire import Body
+from poppy_coach.recordings.blazepose import kinect_positions, tracking_states, world_to_camera
 
 
 def webcam_body(body_id: int, world_landmarks: np.ndarray, visibility: np.ndarray) -> Body:
