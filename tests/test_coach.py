@@ -9,9 +9,10 @@ import pytest
 
 from poppy_coach.phrases import LANGUAGES, PhraseBook
 from poppy_coach.session.coach import (
-    Coach, CoachSettings, Cue, DemoDone, ExercisePlan, Feedback, Frame, HostBack, HostLost,
+    Coach, CoachSettings, Cue, DemoDone, ExercisePlan, Feedback, HostBack, HostLost,
     Press, Remote, SafetyStop, State, body_in_view, choose_feedback)
 from poppy_coach.session.runner import MAX_QUEUED_FRAMES, CoachRunner
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import N_JOINTS
 
 from poppy_coach.analysis.live import RepetitionEnded, RepetitionStarted
@@ -642,19 +643,6 @@ def test_runner_serialises_inputs_and_survives_a_failing_part():
     runner.drain()
     assert runner.errors == 1 and rig.coach.state is State.IDLE
     assert rig.records_of("session_end")[0]["reason"] == "error" and rig.robot.calls[-1] == "stop"
-
-
-def test_a_frame_the_assessor_rejects_is_dropped_and_counted():
-    from poppy_coach.errors import RecordingError
-    rig = Rig()
-    rig.to_watching()
-
-    def reject(*args):
-        raise RecordingError("frame", "NaN in positions")
-    rig.assessor.push = reject
-    rig.frame()
-    rig.frame()
-    assert rig.coach.bad_frames == 2 and rig.coach.state is State.WATCHING
 
 
 def test_runner_drops_the_oldest_frames_beyond_its_bound_and_keeps_other_inputs():

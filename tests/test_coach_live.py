@@ -11,8 +11,9 @@ from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.errors import ModelError
 from poppy_coach.paths import MODELS_DIR
 from poppy_coach.recordings import read_recording
-from poppy_coach.session.coach import (Coach, CoachSettings, ExercisePlan, Frame, Press, State,
+from poppy_coach.session.coach import (Coach, CoachSettings, ExercisePlan, Press, State,
                                        choose_feedback)
+from poppy_coach.skeleton.frame import Frame
 from test_coach import Clock, FakeRecords, FakeRobot, FakeVoice
 
 from pathlib import Path

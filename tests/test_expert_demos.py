@@ -19,14 +19,15 @@ from poppy_coach.paths import PROJECT_DIR
 from poppy_coach.recordings import read_recording
 from poppy_coach.robot import Exercise, save_exercise
 from poppy_coach.robot.exercise import Step
-from poppy_coach.session.coach import (Coach, CoachSettings, ExercisePlan, Frame, HostBack,
+from poppy_coach.session import teaching
+from poppy_coach.session.coach import (Coach, CoachSettings, ExercisePlan, HostBack,
                                        HostLost, Press, Remote, State, TeachDone)
 from poppy_coach.session.expert_demos import Phase
 from poppy_coach.session.library import ExerciseLibrary
 from poppy_coach.session.models import model_path
 from poppy_coach.session.programme import Programme
-from poppy_coach.session import teaching
 from poppy_coach.session.teaching import Learned, Workshop
+from poppy_coach.skeleton.frame import Frame
 from test_coach import Clock, FakeRecords, FakeVoice
 from test_coach import FakeRobot as CoachFakeRobot
 

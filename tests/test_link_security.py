@@ -53,7 +53,8 @@ class Robot:
         self.frames: list = []
         self.commands: list[str] = []
         self.host_back = threading.Event()
-        self.receiver = Receiver(link, self.frames.append, on_host_back=self.host_back.set)
+        self.receiver = Receiver(link, lambda frame, _: self.frames.append(frame),
+                                 on_host_back=self.host_back.set)
         self.receiver.start()
         self.remote = RemoteControl(self.receiver.session, control_key(SITE, ROBOT),
                                     PressHandlers(on_remote=self.commands.append))

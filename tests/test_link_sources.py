@@ -12,9 +12,9 @@ import pytest
 
 from poppy_coach.errors import InputError
 from poppy_coach.link.sources import RecordingSource, open_source
-from poppy_coach.link.sources.azure import AZURE_FOR_KINECT, azure_body
-from poppy_coach.link.sources.kinect2 import kinect2_body
-from poppy_coach.link.sources.webcam import webcam_body
+from poppy_coach.link.sources.azure import AZURE_FOR_KINECT, azure_frame
+from poppy_coach.link.sources.kinect2 import kinect2_frame
+from poppy_coach.link.sources.webcam import webcam_frame
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
 from poppy_coach.recordings.blazepose import LANDMARKS
@@ -46,6 +46,7 @@ def test_replay_continues_times_across_files_and_loops(recording):
     assert times[recording.n_frames] == pytest.approx(recording.duration + period)
     first, again = captures[0].bodies[0], captures[2 * recording.n_frames].bodies[0]
     np.testing.assert_array_equal(first.positions, again.positions)
+    assert all(c.bodies[0].t == c.time for c in captures)
     assert len(list(RecordingSource([recording]).captures())) == recording.n_frames
 
 
@@ -103,9 +104,10 @@ def _pykinect2_body(positions, orientations, tracking, tracking_id):
 
 def test_kinect2_bodies_pass_through(recording):
     for t in range(0, recording.n_frames, 25):
-        body = kinect2_body(_pykinect2_body(recording.positions[t], recording.orientations[t],
-                                            recording.tracking[t], 72057594037931000 + t))
-        assert body.id == 72057594037931000 + t
+        body = kinect2_frame(recording.timestamps[t],
+                             _pykinect2_body(recording.positions[t], recording.orientations[t],
+                                             recording.tracking[t], 72057594037931000 + t))
+        assert (body.body_id, body.t) == (72057594037931000 + t, recording.timestamps[t])
         np.testing.assert_array_equal(body.positions, recording.positions[t])
         np.testing.assert_array_equal(body.orientations, recording.orientations[t])
         np.testing.assert_array_equal(body.tracking, recording.tracking[t])
@@ -122,7 +124,7 @@ def test_azure_joints_map_to_kinect_joints(recording):
         joints[azure_index, :3] = -x * 1000, -y * 1000, z * 1000
         joints[azure_index, 7] = 2
     joints[AZURE_FOR_KINECT[Joint.WristLeft], 7] = 0
-    body = azure_body(4, joints)
+    body = azure_frame(2.0, 4, joints)
     assert body.orientations_derived
     np.testing.assert_allclose(body.positions, recording.positions[t], atol=1e-9)
     assert body.tracking[Joint.WristLeft] == 0 and body.tracking[Joint.WristRight] == 2
@@ -145,7 +147,7 @@ def test_webcam_mapping_on_blazepose_output():
              .mean(axis=0))  # hips at the origin, image axes, as MediaPipe's world landmarks
     visibility = np.full(len(LANDMARKS), 0.9)
     visibility[LANDMARKS.index("left_wrist")] = 0.1
-    body = webcam_body(1, world, visibility)
+    body = webcam_frame(2.0, 1, world, visibility)
     assert body.orientations_derived
     assert body.positions[Joint.SpineBase] == pytest.approx([0, 0, 3.0])
     assert body.positions[Joint.Head, 1] > body.positions[Joint.SpineShoulder, 1]  # y up

@@ -21,11 +21,12 @@ from poppy_coach.link.host import Host
 from poppy_coach.link.receiver import Receiver, ReceiverSettings
 from poppy_coach.link.recorder import record
 from poppy_coach.link.sources import RecordingSource
-from poppy_coach.link.wire import Body, SkeletonFrame, encode
+from poppy_coach.link.wire import WireFrame, encode
 from poppy_coach.link.zenoh_session import (free_tcp_port, loopback_link, open_session,
                                             skeleton_key)
 from poppy_coach.paths import PROJECT_DIR, SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import N_JOINTS, Tracking
 
 KERAAL = SHARED_DATA_DIR / "keraal" / "kinect" / "RTK" / "G3-RTK-C-1.txt"
@@ -48,12 +49,20 @@ class Events:
     """Collects the receiver's callbacks for the test to wait on."""
 
     def __init__(self):
-        self.frames: list[SkeletonFrame] = []
+        self.frames: list[Frame] = []  # the followed body's, as delivered
+        self.wire_frames: list[WireFrame] = []  # the wire frame each came in
+        self.received_at: list[float] = []  # UNIX time of each delivery
         self.queue: queue.Queue = queue.Queue()
 
-    def on_frame(self, frame: SkeletonFrame) -> None:
+    def on_frame(self, frame: Frame, wire_frame: WireFrame) -> None:
+        self.received_at.append(time.time())
         self.frames.append(frame)
+        self.wire_frames.append(wire_frame)
         self.queue.put(("frame", time.monotonic()))
+
+    @property
+    def seqs(self) -> list[int]:
+        return [w.seq for w in self.wire_frames]
 
     def on_host_lost(self) -> None:
         self.queue.put(("lost", time.monotonic()))
@@ -101,10 +110,12 @@ def test_frames_arrive_in_order_and_equal(recording, port):
     assert host.stats.published == recording.n_frames
     assert stats.delivered == stats.received == recording.n_frames, stats
     assert stats.lost == 0 and not stats.dropped
-    assert [f.seq for f in events.frames] == list(range(recording.n_frames))
-    for f, t, p, q, s in zip(events.frames, recording.timestamps, recording.positions,
-                             recording.orientations, recording.tracking):
-        assert f.capture_time == t and f.send_time <= f.receive_time
+    assert events.seqs == list(range(recording.n_frames))
+    for f, w, received, t, p, q, s in zip(events.frames, events.wire_frames, events.received_at,
+                                          recording.timestamps, recording.positions,
+                                          recording.orientations, recording.tracking):
+        assert f.t == w.capture_time == t and w.send_time <= received
+        assert f in w.bodies  # the decoded frame itself, not a copy
         np.testing.assert_array_equal(f.positions, p.astype(np.float32))
         np.testing.assert_array_equal(f.orientations, q.astype(np.float32))
         np.testing.assert_array_equal(f.tracking, s)
@@ -113,8 +124,8 @@ def test_frames_arrive_in_order_and_equal(recording, port):
 def test_a_slow_consumer_loses_old_frames_instead_of_lagging(recording, port):
     ages = []
 
-    def slow(frame: SkeletonFrame) -> None:
-        ages.append(frame.receive_time - frame.send_time)
+    def slow(frame: Frame, wire_frame: WireFrame) -> None:
+        ages.append(time.time() - wire_frame.send_time)
         time.sleep(0.02)  # 50 frames per second at most, the host sends 200
 
     lost = threading.Event()
@@ -136,7 +147,7 @@ def test_a_slow_consumer_loses_old_frames_instead_of_lagging(recording, port):
     assert max(ages) < 1.0  # a FIFO would lag by seconds by the end
 
 
-def _body(body_id: int, tracked: int = N_JOINTS, z: float = 2.0) -> Body:
+def _body(body_id: int, tracked: int = N_JOINTS, z: float = 2.0) -> Frame:
     p = np.zeros((N_JOINTS, 3))
     p[:, 2] = z
     p[:, 1] = np.arange(N_JOINTS) * 0.01
@@ -144,7 +155,7 @@ def _body(body_id: int, tracked: int = N_JOINTS, z: float = 2.0) -> Body:
     q[:, 0] = 1.0
     s = np.full(N_JOINTS, Tracking.INFERRED, dtype=np.uint8)
     s[:tracked] = Tracking.TRACKED
-    return Body(body_id, p, q, s)
+    return Frame(0.0, p, q, s, body_id=body_id)
 
 
 class RawPublisher:
@@ -196,7 +207,7 @@ def test_bad_duplicate_out_of_order_and_late_frames_are_dropped_and_counted(port
         finally:
             raw.close()
         stats = receiver.stats
-    assert [f.seq for f in events.frames] == [0, 1, 5, 8]
+    assert events.seqs == [0, 1, 5, 8]
     assert stats.received == 10 and stats.delivered == 4
     assert stats.dropped == {"duplicate": 1, "out_of_order": 1, "malformed": 2,
                              "too_late": 1, "no_body": 1}
@@ -221,7 +232,8 @@ def test_the_tracked_body_is_followed_by_id(port):
         finally:
             raw.close()
         stats = receiver.stats
-    assert [(f.seq, f.body_id) for f in events.frames] == [(0, 22), (1, 22), (3, 11), (4, 11)]
+    assert [(w.seq, f.body_id) for f, w in zip(events.frames, events.wire_frames)] == [
+        (0, 22), (1, 22), (3, 11), (4, 11)]
     assert stats.dropped == {"no_body": 1}
     assert receiver.body_id == 11
 
@@ -329,7 +341,7 @@ def test_a_steady_delay_is_accepted_after_a_while(port):
             _wait_received(receiver, 5)
         finally:
             raw.close()
-    assert [f.seq for f in events.frames] == [0, 3, 4]
+    assert events.seqs == [0, 3, 4]
     assert receiver.stats.dropped == {"too_late": 2}
 
 
@@ -343,7 +355,7 @@ def test_a_new_host_restarts_the_numbering_while_a_frozen_ones_token_lingers():
     receiver._handle(encode(500, 0.0, time.time(), [_body(1)]))
     receiver._on_token(SimpleNamespace(key_expr=token + "new", kind=zenoh.SampleKind.PUT))
     receiver._handle(encode(0, 0.0, time.time(), [_body(1)]))
-    assert [f.seq for f in events.frames] == [500, 0] and not receiver.stats.dropped
+    assert events.seqs == [500, 0] and not receiver.stats.dropped
 
 
 class FakeClock:
@@ -384,7 +396,7 @@ def test_one_frame_with_a_wild_sequence_number_blinds_no_one(clock):
     _feed(receiver, clock, range(10))
     _feed(receiver, clock, [2**63], capture=lambda seq: 10 / 30)
     _feed(receiver, clock, range(10, 100))
-    assert [f.seq for f in events.frames] == list(range(100))
+    assert events.seqs == list(range(100))
     assert receiver.stats.dropped == {"seq_jump": 1} and receiver.stats.lost == 0
 
     events = Events()
@@ -392,7 +404,7 @@ def test_one_frame_with_a_wild_sequence_number_blinds_no_one(clock):
     _feed(receiver, clock, [2**63], capture=lambda seq: 0.0)
     _feed(receiver, clock, range(1, 100))
     rebase = ReceiverSettings().rebase_after
-    assert [f.seq for f in events.frames] == [2**63] + list(range(rebase, 100))
+    assert events.seqs == [2**63] + list(range(rebase, 100))
     assert receiver.stats.dropped == {"out_of_order": rebase - 1}
     assert receiver.stats.rebased == 1
 
@@ -404,7 +416,7 @@ def test_frames_faster_than_the_wall_clock_are_not_delivered(clock):
     events = Events()
     receiver = events.receiver(loopback_link(free_tcp_port(), listen=True), max_pace=1.5)
     _feed(receiver, clock, range(3000), wall_step=1 / 30 / 90)
-    delivered = [f.capture_time for f in events.frames]
+    delivered = [f.t for f in events.frames]
     assert delivered[-1] - delivered[0] <= ReceiverSettings().pace_burst
     assert receiver.stats.dropped["too_fast"] == 3000 - len(delivered)
     print(f"\nflood at 90x: {len(delivered)} of 3000 frames delivered "

@@ -169,17 +169,6 @@ def test_reset_forgets_the_repetition_in_progress():
     assert assessor.finish() == [] and assessor.repetitions == 0
 
 
-def test_a_malformed_frame_is_a_recording_error():
-    assessor = LiveAssessor(model_for("CTK"))
-    good = read(ROWS[0])
-    with pytest.raises(RecordingError, match="expected positions"):
-        assessor.push(0.0, good.positions[0][:20], good.orientations[0], good.tracking[0])
-    bad = good.positions[0].copy()
-    bad[3, 1] = np.nan
-    with pytest.raises(RecordingError, match="not finite"):
-        assessor.push(0.0, bad, good.orientations[0], good.tracking[0])
-
-
 def test_segment_boundaries_follow_the_ideal_movement():
     row = next(r for r in ROWS if r["file"].endswith("RTK-C-0.txt"))
     model = model_for("RTK")

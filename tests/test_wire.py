@@ -9,28 +9,29 @@ import pytest
 from hypothesis import given, strategies as st
 
 from poppy_coach.link import wire
-from poppy_coach.link.wire import Body, FrameError, decode, encode
+from poppy_coach.link.wire import FrameError, decode, encode
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import N_JOINTS, Tracking
 
 KERAAL = SHARED_DATA_DIR / "keraal" / "kinect" / "ELK" / "G3-ELK-C-0.txt"
 
 
-def _recorded_bodies() -> list[Body]:
+def _recorded_bodies() -> list[Frame]:
     if not KERAAL.exists():
         pytest.skip(f"{KERAAL} absent (shared data not installed)")
     rec = read_recording(KERAAL)
-    return [Body(7 + i, rec.positions[i], rec.orientations[i], rec.tracking[i])
-            for i in range(rec.n_frames)]
+    return [Frame(rec.timestamps[i], rec.positions[i], rec.orientations[i], rec.tracking[i],
+                  body_id=7 + i) for i in range(rec.n_frames)]
 
 
-def _synthetic_body(body_id: int, rng: np.random.Generator) -> Body:
+def _synthetic_body(body_id: int, rng: np.random.Generator) -> Frame:
     q = rng.normal(size=(N_JOINTS, 4))
     q /= np.linalg.norm(q, axis=-1, keepdims=True)
     q[3] = 0.0  # an end joint without orientation
-    return Body(body_id, rng.uniform(-4, 4, (N_JOINTS, 3)), q,
-                rng.integers(0, 3, N_JOINTS).astype(np.uint8))
+    return Frame(1.25, rng.uniform(-4, 4, (N_JOINTS, 3)), q,
+                 rng.integers(0, 3, N_JOINTS).astype(np.uint8), body_id=body_id)
 
 
 def _valid_frame(n_bodies: int = 2, seq: int = 41) -> bytes:
@@ -44,7 +45,7 @@ def test_round_trip_real_frames_within_float32():
         frame = decode(encode(seq, seq / 20, 1.7e9 + seq, [body]))
         assert (frame.seq, frame.capture_time, frame.send_time) == (seq, seq / 20, 1.7e9 + seq)
         (got,) = frame.bodies
-        assert got.id == body.id
+        assert (got.body_id, got.t) == (body.body_id, seq / 20)
         np.testing.assert_array_equal(got.positions, body.positions.astype(np.float32))
         np.testing.assert_array_equal(got.orientations, body.orientations.astype(np.float32))
         np.testing.assert_array_equal(got.tracking, body.tracking)
@@ -88,7 +89,7 @@ def test_encode_refuses_what_decode_would_reject():
     body = _synthetic_body(1, rng)
     with pytest.raises(FrameError):
         encode(0, 0.0, 0.0, [body] * 2)  # repeated id
-    bad = Body(1, np.full((N_JOINTS, 3), np.nan), body.orientations, body.tracking)
+    bad = Frame(0.0, np.full((N_JOINTS, 3), np.nan), body.orientations, body.tracking)
     with pytest.raises(FrameError):
         encode(0, 0.0, 0.0, [bad])
     with pytest.raises(FrameError):
@@ -158,7 +159,7 @@ def _bodies(draw):
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
         q[draw(st.lists(st.integers(0, N_JOINTS - 1), max_size=7))] = 0.0
         s = np.array(draw(st.lists(st.integers(0, 2), min_size=N_JOINTS, max_size=N_JOINTS)))
-        bodies.append(Body(body_id, p.reshape(N_JOINTS, 3), q, s.astype(np.uint8)))
+        bodies.append(Frame(0.0, p.reshape(N_JOINTS, 3), q, s.astype(np.uint8), body_id=body_id))
     return bodies
 
 
@@ -166,7 +167,8 @@ def _bodies(draw):
 def test_round_trip_of_any_valid_frame(seq, capture_time, send_time, bodies):
     frame = decode(encode(seq, capture_time, send_time, bodies))
     assert (frame.seq, frame.capture_time, frame.send_time) == (seq, capture_time, send_time)
-    assert [b.id for b in frame.bodies] == [b.id for b in bodies]
+    assert [b.body_id for b in frame.bodies] == [b.body_id for b in bodies]
+    assert all(b.t == capture_time for b in frame.bodies)
     for got, sent in zip(frame.bodies, bodies):
         np.testing.assert_array_equal(got.positions, sent.positions.astype(np.float32))
         np.testing.assert_array_equal(got.orientations, sent.orientations.astype(np.float32))
@@ -176,7 +178,7 @@ def test_round_trip_of_any_valid_frame(seq, capture_time, send_time, bodies):
 def test_the_derived_orientations_flag_travels_with_each_body():
     rng = np.random.default_rng(3)
     measured, derived = _synthetic_body(1, rng), _synthetic_body(2, rng)
-    derived = Body(2, derived.positions, derived.orientations, derived.tracking, True)
+    derived = Frame(0.0, derived.positions, derived.orientations, derived.tracking, True, 2)
     data = encode(0, 0.0, 0.0, [measured, derived])
     assert [b.orientations_derived for b in decode(data).bodies] == [False, True]
     flags = wire.HEADER_SIZE + wire.BODY_SIZE + wire.BODY_DTYPE.fields["flags"][1]

@@ -30,7 +30,6 @@ because a back-to-back end is found a few frames late and those frames belong to
 from __future__ import annotations
 
 import logging
-import math
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -47,7 +46,6 @@ from poppy_coach.analysis.model import (LEVELS, ExerciseModel, Scored, frame_log
 from poppy_coach.analysis.online_dtw import OnlineDTW
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
-from poppy_coach.errors import RecordingError
 from poppy_coach.skeleton.joints import BODY_PARTS, N_JOINTS, Joint, Tracking
 from poppy_coach.skeleton.recording import Recording
 
@@ -232,8 +230,11 @@ class LiveAssessor:
 
     def push(self, t: float, positions: np.ndarray, orientations: np.ndarray,
              tracking: np.ndarray) -> list[LiveEvent]:
-        """One skeleton frame (stream time t in seconds, Kinect v2 joints); its events."""
-        pose, occluded = self._pose(t, positions, orientations, tracking)
+        """One skeleton frame (stream time t in seconds, Kinect v2 joints); its events.
+
+        The frame is not checked again: frames are checked where they enter the process
+        (``link.wire.decode``, ``Recording``; see ``skeleton.frame``)."""
+        pose, occluded = self._pose(positions, orientations, tracking)
         i = self._frame
         self._frame += 1
         k = i % self._ring
@@ -264,20 +265,10 @@ class LiveAssessor:
 
     # -- per frame -------------------------------------------------------------------------------
 
-    def _pose(self, t, positions, orientations, tracking) -> tuple[np.ndarray, np.ndarray]:
+    def _pose(self, positions, orientations, tracking) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(positions, dtype=float)  # the wire's float32, converted once here
         q = np.asarray(orientations, dtype=float)
         s = np.asarray(tracking)
-        if p.shape != (N_JOINTS, 3) or q.shape != (N_JOINTS, 4) or s.shape != (N_JOINTS,):
-            raise RecordingError("live stream", f"expected positions (25, 3), orientations "
-                                 f"(25, 4), tracking (25,), got {p.shape}, {q.shape}, {s.shape}",
-                                 where=f"frame at t={t!r}")
-        # One sum finds a NaN or an infinity (the wire decoder refuses them; push also takes
-        # frames from elsewhere).
-        if not math.isfinite(float(t) + float(np.add.reduce(p, axis=None))
-                             + float(np.add.reduce(q, axis=None))):
-            raise RecordingError("live stream", "not finite (NaN or infinite)",
-                                 where=f"frame at t={t!r}")
         lost = s < self._lost_below
         no_orientation = np.add.reduce(q * q, axis=-1) < 0.25  # |q| < 0.5
         lost |= no_orientation  # hold it too

@@ -14,9 +14,10 @@ from poppy_coach.benchmark.loopback import LoopbackRun, loopback_run
 from poppy_coach.benchmark.stats import Spread
 from poppy_coach.errors import InputError
 from poppy_coach.link.receiver import ReceiverStats
-from poppy_coach.link.wire import Body, decode, encode
+from poppy_coach.link.wire import decode, encode
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.frame import Frame
 
 DEFAULT_RECORDING = SHARED_DATA_DIR / "keraal" / "kinect" / "CTK" / "G3-CTK-C-0.txt"
 
@@ -56,7 +57,7 @@ class BenchmarkReport:
                 "decode_us": self.decode_us, "rss_max_mb": self.run.rss_max_mb}
 
 
-def _codec_cost(body: Body, repeats: int = 2000) -> tuple[int, float, float]:
+def _codec_cost(body: Frame, repeats: int = 2000) -> tuple[int, float, float]:
     """(frame bytes, median encode us, median decode us) of a one-body frame, hot."""
     enc, dec = [], []
     for i in range(repeats):
@@ -80,6 +81,6 @@ def run_benchmark(recording: str | Path | None = None, *, rate: float = 30.0,
     with tempfile.TemporaryDirectory(prefix="link-benchmark-") as scratch:
         run = loopback_run(path, frame_rate=rec.frame_rate, rate=rate, seconds=seconds,
                            secure_dir=Path(scratch) if secure else None)
-    size, enc, dec = _codec_cost(Body(1, rec.positions[0], rec.orientations[0],
-                                      rec.tracking[0]))
+    size, enc, dec = _codec_cost(Frame(0.0, rec.positions[0], rec.orientations[0],
+                                       rec.tracking[0], body_id=1))
     return BenchmarkReport(run, size, enc, dec)

@@ -23,8 +23,9 @@ import numpy as np
 from poppy_coach.benchmark.stats import peak_rss_mb, rss_mb
 from poppy_coach.link.credentials import create_credentials, robot_link_settings
 from poppy_coach.link.receiver import Receiver, ReceiverStats
-from poppy_coach.link.wire import SkeletonFrame
+from poppy_coach.link.wire import WireFrame
 from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link
+from poppy_coach.skeleton.frame import Frame
 
 
 @contextmanager
@@ -63,7 +64,7 @@ class LoopbackRun:
 
 def loopback_run(recording: str | Path, *, frame_rate: float, rate: float = 30.0,
                  seconds: float = 20.0, site: str = "benchmark",
-                 work: Callable[[SkeletonFrame, int], object] | None = None,
+                 work: Callable[[Frame, int], object] | None = None,
                  secure_dir: Path | None = None) -> LoopbackRun:
     """Replay ``recording`` (recorded at ``frame_rate``) at ``rate`` fps until
     ``rate * seconds`` frames arrived; ``work(frame, n)`` runs on the n-th (from 0).
@@ -76,9 +77,9 @@ def loopback_run(recording: str | Path, *, frame_rate: float, rate: float = 30.0
     n_frames = int(rate * seconds)
     done = threading.Event()
 
-    def on_frame(frame: SkeletonFrame) -> None:
+    def on_frame(frame: Frame, wire_frame: WireFrame) -> None:
         result = work(frame, len(latencies)) if work is not None else None
-        latencies.append(time.time() - frame.send_time)
+        latencies.append(time.time() - wire_frame.send_time)
         flagged.append(bool(result))
         if len(latencies) >= n_frames:
             done.set()

@@ -4,6 +4,6 @@ Only ``wire`` is imported here; ``keys`` needs no zenoh either (the button, the 
 publisher and the configuration use it); the other modules import zenoh (the ``link`` extra).
 """
 
-from poppy_coach.link.wire import Body, FrameError, SkeletonFrame, WireFrame, decode, encode
+from poppy_coach.link.wire import FrameError, WireFrame, decode, encode
 
-__all__ = ["Body", "FrameError", "SkeletonFrame", "WireFrame", "decode", "encode"]
+__all__ = ["FrameError", "WireFrame", "decode", "encode"]

@@ -26,8 +26,9 @@ import numpy as np
 import zenoh
 
 from poppy_coach.config import LinkConfig
-from poppy_coach.link.wire import Body, FrameError, SkeletonFrame, WireFrame, decode
+from poppy_coach.link.wire import FrameError, WireFrame, decode
 from poppy_coach.link.zenoh_session import host_token_pattern, open_session, skeleton_key
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import Joint, Tracking
 
 log = logging.getLogger(__name__)
@@ -153,7 +154,7 @@ class _DelayFloor:
         return min(self._previous, self._current)
 
 
-def _pick_body(bodies: tuple[Body, ...]) -> Body:
+def _pick_body(bodies: tuple[Frame, ...]) -> Frame:
     """The body to follow when none is: the most joints tracked, then the nearest."""
     return max(bodies, key=lambda b: (int(np.sum(b.tracking == Tracking.TRACKED)),
                                       -float(b.positions[Joint.SpineBase, 2])))
@@ -161,14 +162,15 @@ def _pick_body(bodies: tuple[Body, ...]) -> Body:
 
 class Receiver:
     """Subscribes to ``poppy-coach/<site>/<robot>/skeleton`` and follows the host's
-    liveliness; ``on_frame(SkeletonFrame)`` gets every usable frame of the followed body.
+    liveliness; ``on_frame(frame, wire_frame)`` gets the ``Frame`` of the followed body in
+    every usable wire frame, and that wire frame (sequence number, send time).
 
     ``on_host_lost()`` / ``on_host_back()``: the host's token went away / appeared (the
     first appearance included); ``on_stall(seconds)``: no frame for ``stall_after`` while
     the host is alive (once per stall); ``on_gap(missing)``: frames missing before this one.
     """
 
-    def __init__(self, link: LinkConfig, on_frame: Callable[[SkeletonFrame], object],
+    def __init__(self, link: LinkConfig, on_frame: Callable[[Frame, WireFrame], object],
                  on_host_lost: Callable[[], object] | None = None,
                  on_host_back: Callable[[], object] | None = None,
                  on_stall: Callable[[float], object] | None = None, *,
@@ -338,10 +340,7 @@ class Receiver:
         if body is None:
             return self._drop("no_body")
         stats.delivered += 1
-        self._call(self._on_frame, SkeletonFrame(frame.seq, frame.capture_time, frame.send_time,
-                                                 now, body.id, body.positions,
-                                                 body.orientations, body.tracking,
-                                                 body.orientations_derived))
+        self._call(self._on_frame, body, frame)
 
     def _stray(self, seq: int) -> str | None:
         """Why ``seq`` is outside the window after the last one (None when inside)."""
@@ -359,18 +358,18 @@ class Receiver:
         if self._pace is not None:
             self._pace.reset()
 
-    def _follow(self, frame: WireFrame) -> Body | None:
+    def _follow(self, frame: WireFrame) -> Frame | None:
         now = self._last_activity
         for body in frame.bodies:
-            if body.id == self._body_id:
+            if body.body_id == self._body_id:
                 self._body_seen = now
                 return body
         if not frame.bodies or (self._body_id is not None
                                 and now - self._body_seen < self.settings.switch_body_after):
             return None
         body = _pick_body(frame.bodies)
-        log.info("receiver: following body %d (was %s)", body.id, self._body_id)
-        self._body_id, self._body_seen = body.id, now
+        log.info("receiver: following body %d (was %s)", body.body_id, self._body_id)
+        self._body_id, self._body_seen = body.body_id, now
         return body
 
     def _watch(self) -> None:

@@ -18,8 +18,9 @@ from typing import Callable
 from poppy_coach.config import LinkConfig
 from poppy_coach.errors import InputError
 from poppy_coach.link.receiver import Receiver, ReceiverSettings, ReceiverStats
-from poppy_coach.link.wire import SkeletonFrame
+from poppy_coach.link.wire import WireFrame
 from poppy_coach.recordings.native import RecordingWriter
+from poppy_coach.skeleton.frame import Frame
 
 log = logging.getLogger(__name__)
 
@@ -51,7 +52,7 @@ def record(link: LinkConfig, out: str | Path, *, duration: float | None = None,
     stop = stop or threading.Event()
     state = {"first": None, "accepting": True, "frames": 0}
 
-    def on_frame(frame: SkeletonFrame) -> None:
+    def on_frame(frame: Frame, _: WireFrame) -> None:
         if not state["accepting"]:
             return
         now = time.monotonic()
@@ -95,7 +96,7 @@ class _Writer(threading.Thread):
     def __init__(self, out: Path, source: str, on_failure: Callable[[], object]):
         super().__init__(name="link-record")
         self.out, self.source = out, source
-        self.pending: queue.Queue[SkeletonFrame | None] = queue.Queue()
+        self.pending: queue.Queue[Frame | None] = queue.Queue()
         self.frames = 0
         self.error: OSError | None = None
         self._on_failure = on_failure
@@ -117,11 +118,11 @@ class _Writer(threading.Thread):
                     writer = RecordingWriter(self.out, source=self.source,
                                              meta={"body_id": frame.body_id},
                                              orientations_derived=frame.orientations_derived)
-                    t0 = frame.capture_time
-                t = frame.capture_time - t0
+                    t0 = frame.t
+                t = frame.t - t0
                 if last is not None and t <= last:
-                    log.warning("record: frame %d does not advance in time, skipped",
-                                frame.seq)
+                    log.warning("record: frame at %.3f s does not advance in time, skipped",
+                                t)
                     continue
                 writer.add(t, frame.positions, frame.orientations, frame.tracking)
                 last = t

@@ -27,6 +27,7 @@ from typing import Sequence
 import numpy as np
 
 from poppy_coach.errors import InputError
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import N_JOINTS, Tracking
 
 MAGIC = b"PCSK"
@@ -63,67 +64,30 @@ class FrameError(InputError):
 
 
 @dataclass(frozen=True, eq=False)
-class Body:
-    """One person in a frame, in the Kinect v2 joint set.
-
-    positions (25, 3) metres, orientations (25, 4) unit quaternions w,x,y,z (zero where the
-    sensor gives none), tracking (25,) uint8 ``Tracking`` states. Decoded bodies hold
-    read-only float32 views of the received bytes. ``orientations_derived``: computed from
-    the positions, not measured (the analysis then scores on positions only).
-    """
-
-    id: int
-    positions: np.ndarray
-    orientations: np.ndarray
-    tracking: np.ndarray
-    orientations_derived: bool = False
-
-
-@dataclass(frozen=True, eq=False)
-class SkeletonFrame:
-    """The tracked person in one received frame, as the receiver delivers it.
-
-    seq, capture_time (source clock, s) and send_time (host's UNIX clock, s) come from the
-    wire; receive_time is the receiver's UNIX clock when the frame was taken off the ring.
-    positions (25, 3) m, orientations (25, 4) w,x,y,z, tracking (25,): read-only float32 /
-    uint8 views of the received bytes (copy them to keep or modify). orientations_derived
-    as the host's Body says.
-    """
-
-    seq: int
-    capture_time: float
-    send_time: float
-    receive_time: float
-    body_id: int
-    positions: np.ndarray
-    orientations: np.ndarray
-    tracking: np.ndarray
-    orientations_derived: bool = False
-
-
-@dataclass(frozen=True, eq=False)
 class WireFrame:
-    """One frame as sent: sequence number, times (seconds) and the bodies in view.
+    """One wire frame as received: sequence number, times (seconds) and the ``Frame`` of
+    each person in view (none, or up to MAX_BODIES: the robot chooses whom to follow).
 
-    capture_time is on the source's clock (sensor or recording time), send_time on the
-    host's wall clock (UNIX seconds) when it was published.
+    capture_time is on the source's clock (sensor or recording time; every body's ``t``),
+    send_time on the host's wall clock (UNIX seconds) when it was published.
     """
 
     seq: int
     capture_time: float
     send_time: float
-    bodies: tuple[Body, ...] = field(default_factory=tuple)
+    bodies: tuple[Frame, ...] = field(default_factory=tuple)
 
 
-def encode(seq: int, capture_time: float, send_time: float, bodies: Sequence[Body]) -> bytes:
-    """The bytes of one frame. Raises FrameError for anything ``decode`` would reject."""
+def encode(seq: int, capture_time: float, send_time: float, bodies: Sequence[Frame]) -> bytes:
+    """The bytes of one wire frame (the bodies' ``t`` is ``capture_time``). Raises
+    FrameError for anything ``decode`` would reject."""
     if len(bodies) > MAX_BODIES:
         raise FrameError("body_count", f"{len(bodies)} bodies, at most {MAX_BODIES}", seq=seq)
     if not (math.isfinite(capture_time) and math.isfinite(send_time)):
         raise FrameError("not_finite", "capture or send time not finite", seq=seq)
     records = np.zeros(len(bodies), dtype=BODY_DTYPE)
     if bodies:
-        records["id"] = [body.id for body in bodies]
+        records["id"] = [body.body_id for body in bodies]
         with np.errstate(over="ignore"):  # a value beyond float32 becomes inf, rejected below
             records["positions"] = [body.positions for body in bodies]
             records["orientations"] = [body.orientations for body in bodies]
@@ -136,7 +100,7 @@ def encode(seq: int, capture_time: float, send_time: float, bodies: Sequence[Bod
 
 
 def decode(data: bytes | bytearray | memoryview, source: str | None = "frame") -> WireFrame:
-    """Parse and check one frame; the bodies are views of ``data``.
+    """Parse and check one wire frame; the bodies' arrays are views of ``data``.
 
     Raises FrameError (and nothing else) for anything malformed: wrong length, magic,
     version, joint set or count, NaN/infinite or out-of-range values, non-unit quaternions,
@@ -168,8 +132,8 @@ def decode(data: bytes | bytearray | memoryview, source: str | None = "frame") -
         raise FrameError("not_finite", "capture or send time not finite", source=source, seq=seq)
     records = np.frombuffer(data, dtype=BODY_DTYPE, count=n_bodies, offset=HEADER_SIZE)
     _check_bodies(records, seq, source)
-    bodies = tuple(Body(int(r["id"]), r["positions"], r["orientations"], r["tracking"],
-                        bool(int(r["flags"]) & FLAG_ORIENTATIONS_DERIVED))
+    bodies = tuple(Frame(capture, r["positions"], r["orientations"], r["tracking"],
+                         bool(int(r["flags"]) & FLAG_ORIENTATIONS_DERIVED), int(r["id"]))
                    for r in records)
     return WireFrame(seq, capture, send, bodies)
 

@@ -1,6 +1,7 @@
 """The coaching state machine: one object that reacts to inputs and drives the parts.
 
-States and what moves between them (inputs are the small dataclasses below):
+States and what moves between them (inputs are the small dataclasses below and the
+skeleton's ``Frame``):
 
     IDLE --short press / remote start--> INTRODUCING (intro + standing instructions spoken)
     IDLE --long press / remote teach--> TEACHING --press, or the Teacher's own end
@@ -36,6 +37,7 @@ import numpy as np
 
 from poppy_coach.analysis.live import LiveEvent, RepetitionEnded, RepetitionStarted
 from poppy_coach.errors import InputError
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import UPPER_BODY
 
 log = logging.getLogger(__name__)
@@ -131,15 +133,6 @@ class Remote:
     """A command from the remote control (a zenoh key): "start", "teach", "stop" or
     "discard" (the last expert demonstration)."""
     command: str
-
-
-@dataclass(frozen=True)
-class Frame:
-    t: float
-    positions: np.ndarray
-    orientations: np.ndarray
-    tracking: np.ndarray
-    orientations_derived: bool = False  # the sensor has none (webcam): computed from positions
 
 
 @dataclass(frozen=True)
@@ -286,7 +279,6 @@ class Coach:
         self.link = link  # the link's counts go into each session_end record
         self.state = State.IDLE
         self.host_present = True
-        self.bad_frames = 0
         self._log: SessionLog | None = None
         self._assessor: Assessor | None = None
         self._positions_only = False  # the assessor's mode, following the frames' source
@@ -531,13 +523,9 @@ class Coach:
                      self._positions_only else "positions and orientations")
             self._assessor = self.assessor_for(self._progress.plan.exercise,
                                                positions_only=self._positions_only)
-        try:
-            events = self._assessor.push(frame.t, frame.positions, frame.orientations,
-                                         frame.tracking)
-        except InputError as e:  # a frame the assessor cannot use: dropped, counted
-            self.bad_frames += 1
-            (log.warning if self.bad_frames == 1 else log.debug)("frame dropped: %s", e)
-            return
+        # Frames come checked (the wire decoder drops and counts malformed ones).
+        events = self._assessor.push(frame.t, frame.positions, frame.orientations,
+                                     frame.tracking)
         for event in events:
             self._on_assessment(event)
             if self.state is not State.WATCHING:

@@ -25,9 +25,10 @@ from enum import Enum
 from typing import Any, Callable
 
 from poppy_coach.errors import InputError
-from poppy_coach.session.coach import (Cue, Frame, HostBack, HostLost, Press, Remote,
-                                       SafetyStop, body_in_view)
+from poppy_coach.session.coach import (Cue, HostBack, HostLost, Press, Remote, SafetyStop,
+                                       body_in_view)
 from poppy_coach.session.teaching import MIN_DEMOS, DemoWindow, Learned, Workshop
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)

@@ -13,7 +13,7 @@ import threading
 from typing import Callable, Iterator, Sequence
 
 from poppy_coach.link.sources.base import Capture
-from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.recording import Recording
 
 PATIENT_BODY_ID = 7
@@ -37,29 +37,28 @@ class SimulatedPatient:
 
     def captures(self) -> Iterator[Capture]:
         dt = 1.0 / self.frame_rate
-        for i, body in enumerate(self._bodies()):
-            yield Capture(i * dt, (body,))
+        for i, (rec, k) in enumerate(self._poses()):
+            t = i * dt
+            yield Capture(t, (Frame(t, rec.positions[k], rec.orientations[k], rec.tracking[k],
+                                    body_id=PATIENT_BODY_ID),))
             if self._stop.wait(dt / self.speed):
                 return
 
-    def _bodies(self) -> Iterator[Body]:
-        """The patient's body at each frame: still until their turn, a repetition, a rest."""
+    def _poses(self) -> Iterator[tuple[Recording, int]]:
+        """The patient's pose at each frame (a recording's frame index): still until their
+        turn, a repetition, a rest."""
         n = 0
         while True:
             rec = self.repetitions[n % len(self.repetitions)]
             while not self.turn():  # waiting, in view, still
-                yield _frame(rec, 0)
+                yield rec, 0
             self.performed.append(rec.source)
-            for i in range(len(rec.timestamps)):
-                yield _frame(rec, i)
-            end = _frame(rec, len(rec.timestamps) - 1)
+            for i in range(rec.n_frames):
+                yield rec, i
             for _ in range(round(self.rest_seconds * self.frame_rate)):  # rest after it
-                yield end
+                yield rec, rec.n_frames - 1
             n += 1
 
     def close(self) -> None:
         self._stop.set()
 
-
-def _frame(rec: Recording, i: int) -> Body:
-    return Body(PATIENT_BODY_ID, rec.positions[i], rec.orientations[i], rec.tracking[i])

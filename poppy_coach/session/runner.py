@@ -14,7 +14,8 @@ import time
 from collections import deque
 from collections.abc import Callable
 
-from poppy_coach.session.coach import Coach, Frame, Input
+from poppy_coach.session.coach import Coach, Input
+from poppy_coach.skeleton.frame import Frame
 
 log = logging.getLogger(__name__)
 

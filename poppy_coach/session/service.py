@@ -26,8 +26,8 @@ from typing import Any, Callable
 
 from poppy_coach.config import Config
 from poppy_coach.errors import InputError
-from poppy_coach.session.coach import (Coach, CoachSettings, Frame, HostBack, HostLost, Press,
-                                       Remote, SafetyStop, State)
+from poppy_coach.session.coach import (Coach, CoachSettings, HostBack, HostLost, Press, Remote,
+                                       SafetyStop, State)
 from poppy_coach.session.notify import SystemdNotifier
 from poppy_coach.session.runner import CoachRunner
 
@@ -152,8 +152,7 @@ class CoachService:
         post = self.runner.post
         # Frames whose capture times run ahead of the wall clock are no person moving.
         self.receiver = Receiver(
-            link, on_frame=lambda f: post(Frame(f.capture_time, f.positions, f.orientations,
-                                                f.tracking, f.orientations_derived)),
+            link, on_frame=lambda frame, _: post(frame),
             on_host_lost=lambda: post(HostLost()), on_host_back=lambda: post(HostBack()),
             settings=ReceiverSettings(max_pace=link.max_pace))
         self.receiver.start()

@@ -1,4 +1,4 @@
-"""Skeleton sources for the Kinect host; every one gives Kinect v2 bodies (``Capture``).
+"""Skeleton sources for the Kinect host; every one gives Kinect v2 frames (``Capture``).
 
 Recordings need nothing more; the sensors need their optional extras (kinect2, azure,
 mediapipe), imported only when such a source is opened.
@@ -10,12 +10,12 @@ from pathlib import Path
 from typing import Sequence
 
 from poppy_coach.errors import InputError
-from poppy_coach.link.sources.base import Capture, Source, body_from_positions
+from poppy_coach.link.sources.base import Capture, Source, frame_from_positions
 from poppy_coach.link.sources.recording import RecordingSource
 
 SENSORS = ("kinect2", "azure", "webcam")
 
-__all__ = ["Capture", "Source", "RecordingSource", "body_from_positions", "open_source",
+__all__ = ["Capture", "Source", "RecordingSource", "frame_from_positions", "open_source",
            "SENSORS"]
 
 

@@ -12,8 +12,8 @@ from typing import Iterator
 
 import numpy as np
 
-from poppy_coach.link.sources.base import Capture, body_from_positions, import_extra
-from poppy_coach.link.wire import Body
+from poppy_coach.link.sources.base import Capture, frame_from_positions, import_extra
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import N_JOINTS, Joint, Tracking
 
 AZURE_JOINTS = 32
@@ -37,15 +37,15 @@ _TRACKING = np.array([Tracking.NOT_TRACKED, Tracking.INFERRED, Tracking.TRACKED,
                       Tracking.TRACKED], dtype=np.uint8)
 
 
-def azure_body(body_id: int, joints: np.ndarray) -> Body:
-    """(32, 8) pykinect-azure joints (x, y, z mm, qw, qx, qy, qz, confidence) -> Body."""
+def azure_frame(t: float, body_id: int, joints: np.ndarray) -> Frame:
+    """(32, 8) pykinect-azure joints (x, y, z mm, qw, qx, qy, qz, confidence) at time t."""
     joints = np.asarray(joints, dtype=float)
     if joints.shape != (AZURE_JOINTS, 8):
         raise ValueError(f"Azure Kinect joints have shape {joints.shape}, expected (32, 8)")
     mm = joints[_INDEX, :3]
     positions = np.stack([-mm[:, 0], -mm[:, 1], mm[:, 2]], axis=1) / 1000.0
     confidence = np.clip(joints[_INDEX, 7].astype(int), 0, 3)
-    return body_from_positions(int(body_id), positions, _TRACKING[confidence])
+    return frame_from_positions(t, int(body_id), positions, _TRACKING[confidence])
 
 
 class AzureKinectSource:
@@ -67,9 +67,10 @@ class AzureKinectSource:
         while True:
             self._device.update()
             frame = self._tracker.update()
-            bodies = tuple(azure_body(frame.get_body_id(i), frame.get_body(i).numpy())
+            t = frame.get_device_timestamp_usec() / 1e6
+            bodies = tuple(azure_frame(t, frame.get_body_id(i), frame.get_body(i).numpy())
                            for i in range(frame.get_num_bodies()))
-            yield Capture(frame.get_device_timestamp_usec() / 1e6, bodies)
+            yield Capture(t, bodies)
 
     def close(self) -> None:
         self._device.close()

@@ -1,4 +1,4 @@
-"""What every skeleton source gives the host: captures of bodies in the Kinect v2 joint set."""
+"""What every skeleton source gives the host: captures, the ``Frame`` of each person in view."""
 
 from __future__ import annotations
 
@@ -10,16 +10,18 @@ from typing import Iterator, Protocol
 import numpy as np
 
 from poppy_coach.errors import InputError
-from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.orientation import fill_missing_orientations
 
 
 @dataclass(frozen=True, eq=False)
 class Capture:
-    """The bodies seen at one instant; ``time`` in seconds on the source's clock."""
+    """The people seen at one instant, a ``Frame`` each (their ``t`` is ``time``), or
+    nobody: the host sends an empty instant too, so the stream keeps its pace. ``time`` in
+    seconds on the source's clock."""
 
     time: float
-    bodies: tuple[Body, ...]
+    bodies: tuple[Frame, ...]
 
 
 class Source(Protocol):
@@ -34,15 +36,15 @@ class Source(Protocol):
     def close(self) -> None: ...
 
 
-def body_from_positions(body_id: int, positions: np.ndarray, tracking: np.ndarray,
-                        orientations: np.ndarray | None = None) -> Body:
-    """A Body whose missing quaternions (zero, or all of them when None) are derived from
+def frame_from_positions(t: float, body_id: int, positions: np.ndarray, tracking: np.ndarray,
+                         orientations: np.ndarray | None = None) -> Frame:
+    """A Frame whose missing quaternions (zero, or all of them when None) are derived from
     the positions with Kinect v2's convention, and flagged so."""
     positions = np.asarray(positions, dtype=float)
     if orientations is None:
         orientations = np.zeros(positions.shape[:-1] + (4,))
     filled, derived = fill_missing_orientations(positions[None], np.asarray(orientations)[None])
-    return Body(body_id, positions, filled[0], np.asarray(tracking, dtype=np.uint8), derived)
+    return Frame(t, positions, filled[0], np.asarray(tracking, dtype=np.uint8), derived, body_id)
 
 
 def import_extra(source: str, extra: str, *modules: str, note: str = ""

@@ -13,15 +13,15 @@ from typing import Any, Iterator
 import numpy as np
 
 from poppy_coach.link.sources.base import Capture, import_extra
-from poppy_coach.link.wire import Body
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import N_JOINTS
 
 TICKS_PER_SECOND = 10_000_000  # the SDK's relative_time is in 100 ns ticks
 
 
-def kinect2_body(body: Any) -> Body:
+def kinect2_frame(t: float, body: Any) -> Frame:
     """A pykinect2 body (``.tracking_id``, ``.joints[j].Position`` / ``.TrackingState``,
-    ``.joint_orientations[j].Orientation``) as a Body."""
+    ``.joint_orientations[j].Orientation``) at time t as a Frame."""
     positions = np.empty((N_JOINTS, 3))
     orientations = np.empty((N_JOINTS, 4))
     tracking = np.empty(N_JOINTS, dtype=np.uint8)
@@ -30,7 +30,7 @@ def kinect2_body(body: Any) -> Body:
         positions[j] = p.x, p.y, p.z
         orientations[j] = q.w, q.x, q.y, q.z
         tracking[j] = body.joints[j].TrackingState
-    return Body(int(body.tracking_id), positions, orientations, tracking)
+    return Frame(t, positions, orientations, tracking, body_id=int(body.tracking_id))
 
 
 class Kinect2Source:
@@ -51,8 +51,8 @@ class Kinect2Source:
                 time.sleep(0.002)
                 continue
             frame = self._runtime.get_last_body_frame()
-            bodies = tuple(kinect2_body(b) for b in frame.bodies if b.is_tracked)
-            yield Capture(frame.relative_time / TICKS_PER_SECOND, bodies)
+            t = frame.relative_time / TICKS_PER_SECOND
+            yield Capture(t, tuple(kinect2_frame(t, b) for b in frame.bodies if b.is_tracked))
 
     def close(self) -> None:
         self._runtime.close()

@@ -6,8 +6,8 @@ from pathlib import Path
 from typing import Iterator, Sequence
 
 from poppy_coach.link.sources.base import Capture
-from poppy_coach.link.wire import Body
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.recording import Recording
 
 RECORDED_BODY_ID = 1  # the recordings hold one person
@@ -40,7 +40,8 @@ class RecordingSource:
                 derived = rec.orientations_derived
                 for t, p, q, s in zip(rec.timestamps, rec.positions, rec.orientations,
                                       rec.tracking):
-                    yield Capture(offset + float(t), (Body(RECORDED_BODY_ID, p, q, s, derived),))
+                    t = offset + float(t)
+                    yield Capture(t, (Frame(t, p, q, s, derived, RECORDED_BODY_ID),))
                 offset += rec.duration + 1.0 / rec.frame_rate
             if not self.loop:
                 return

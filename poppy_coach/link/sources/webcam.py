@@ -14,16 +14,17 @@ from typing import Iterator
 import numpy as np
 
 from poppy_coach.errors import InputError
-from poppy_coach.link.sources.base import Capture, body_from_positions, import_extra
-from poppy_coach.link.wire import Body
+from poppy_coach.link.sources.base import Capture, frame_from_positions, import_extra
 from poppy_coach.recordings.blazepose import kinect_positions, tracking_states, world_to_camera
+from poppy_coach.skeleton.frame import Frame
 
 
-def webcam_body(body_id: int, world_landmarks: np.ndarray, visibility: np.ndarray) -> Body:
-    """(33, 3) MediaPipe world landmarks and (33,) visibility -> Body."""
+def webcam_frame(t: float, body_id: int, world_landmarks: np.ndarray, visibility: np.ndarray
+                 ) -> Frame:
+    """(33, 3) MediaPipe world landmarks and (33,) visibility at time t -> Frame."""
     positions = kinect_positions(world_to_camera(np.asarray(world_landmarks)[None]))[0]
     tracking = tracking_states(np.asarray(visibility)[None], 1)[0]
-    return body_from_positions(body_id, positions, tracking)
+    return frame_from_positions(t, body_id, positions, tracking)
 
 
 class WebcamSource:
@@ -59,7 +60,7 @@ class WebcamSource:
                                    data=self._cv2.cvtColor(bgr, self._cv2.COLOR_BGR2RGB))
             result = self._landmarker.detect_for_video(image, int(t * 1000))
             bodies = tuple(
-                webcam_body(i + 1, [(lm.x, lm.y, lm.z) for lm in pose],
+                webcam_frame(t, i + 1, [(lm.x, lm.y, lm.z) for lm in pose],
                             [lm.visibility for lm in pose])
                 for i, pose in enumerate(result.pose_world_landmarks))
             yield Capture(t, bodies)
