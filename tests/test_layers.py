@@ -30,6 +30,14 @@ def _imported(path: Path) -> set[str]:
     return {n for n in names if n.startswith("poppy_coach.")}
 
 
+def test_the_configuration_and_its_checks_import_no_link():
+    """link/ reads the configuration (LinkConfig): the configuration must not read link/,
+    and its checks of the [link] values are a leaf."""
+    assert not {n for n in _imported(PACKAGE / "config.py") if n.startswith("poppy_coach.link.")
+                or n == "poppy_coach.link"}
+    assert _imported(PACKAGE / "link_checks.py") == set()
+
+
 @pytest.mark.parametrize("package", sorted(FORBIDDEN))
 def test_a_package_imports_no_floor_above_it(package):
     offending = []

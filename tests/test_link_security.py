@@ -33,9 +33,10 @@ from poppy_coach.link.credentials import (create_credentials, existing_credentia
 from poppy_coach.link.host import Host  # noqa: E402
 from poppy_coach.link.keys import control_key, results_prefix, skeleton_key  # noqa: E402
 from poppy_coach.link.receiver import Receiver  # noqa: E402
-from poppy_coach.link.security import access_control, security_problems  # noqa: E402
+from poppy_coach.link.security import access_control  # noqa: E402
 from poppy_coach.link.sources import RecordingSource  # noqa: E402
 from poppy_coach.link.zenoh_session import free_tcp_port, open_session, zenoh_config  # noqa: E402
+from poppy_coach.link_checks import security_problems  # noqa: E402
 from poppy_coach.paths import PROJECT_DIR  # noqa: E402
 from poppy_coach.recordings import read_recording  # noqa: E402
 from poppy_coach.results_publisher import ResultsPublisher  # noqa: E402

@@ -18,12 +18,12 @@ import zenoh
 
 from poppy_coach.errors import InputError
 from poppy_coach.link.host import Host
+from poppy_coach.link.keys import skeleton_key
 from poppy_coach.link.receiver import Receiver, ReceiverSettings
 from poppy_coach.link.recorder import record
 from poppy_coach.link.sources import RecordingSource
 from poppy_coach.link.wire import WireFrame, encode
-from poppy_coach.link.zenoh_session import (free_tcp_port, loopback_link, open_session,
-                                            skeleton_key)
+from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link, open_session
 from poppy_coach.paths import PROJECT_DIR, SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
 from poppy_coach.skeleton.frame import Frame

@@ -17,12 +17,10 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
-from poppy_coach.button import control_key  # noqa: E402
-from poppy_coach.link.keys import health_key  # noqa: E402
 from poppy_coach.link.host import Host  # noqa: E402
+from poppy_coach.link.keys import control_key, health_key, results_prefix  # noqa: E402
 from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link, open_session  # noqa: E402
 from poppy_coach.records import SessionRecords, read_session  # noqa: E402
-from poppy_coach.results_publisher import results_prefix  # noqa: E402
 from poppy_coach.session.demo import demo_recordings  # noqa: E402
 from poppy_coach.session.models import model_path  # noqa: E402
 from poppy_coach.session.notify import SystemdNotifier  # noqa: E402

@@ -28,7 +28,7 @@ from typing import Sequence
 
 from poppy_coach.errors import InputError
 from poppy_coach.fileio import fsync_directory
-from poppy_coach.link.security import ROLES
+from poppy_coach.link_checks import ROLES
 
 __all__ = ["Credentials", "DEFAULT_PORT", "create_credentials", "existing_credentials",
            "robot_link_settings", "write_robot_config"]

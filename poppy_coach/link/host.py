@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import zenoh
 
+from poppy_coach.link.keys import host_token_key, skeleton_key
 from poppy_coach.link.sources.base import Source
 from poppy_coach.link.wire import FrameError, encode, stamp_send_time
-from poppy_coach.link.zenoh_session import host_token_key, skeleton_key
 
 log = logging.getLogger(__name__)
 LATE_AFTER = 0.05  # seconds behind a replay's schedule that count as late (CPU overload)

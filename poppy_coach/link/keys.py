@@ -2,24 +2,15 @@
 
 Namespacing by site and robot lets several robots share a network (or a clinic's router)
 without hearing each other. This module does not import zenoh: the button, the results
-publisher and the configuration's checks use it too.
+publisher and the remote control use it too.
 """
 
 from __future__ import annotations
 
 from poppy_coach.errors import ConfigError
+from poppy_coach.link_checks import name_problem
 
 PREFIX = "poppy-coach"
-# A site or robot name is one key chunk: no separator, no wildcard, no zenoh special
-# character; no space, so that a key can be typed in a shell.
-FORBIDDEN = frozenset("/*$?#@ ")
-
-
-def name_problem(value: object) -> str | None:
-    """Why ``value`` cannot be a site or robot name, or None when it can."""
-    if not isinstance(value, str) or not value or FORBIDDEN & set(value):
-        return f"must be non-empty, without any of {''.join(sorted(FORBIDDEN))!r}"
-    return None
 
 
 def robot_key(site: str, robot: str, *parts: str) -> str:

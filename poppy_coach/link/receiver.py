@@ -26,8 +26,9 @@ import numpy as np
 import zenoh
 
 from poppy_coach.config import LinkConfig
+from poppy_coach.link.keys import host_token_pattern, skeleton_key
 from poppy_coach.link.wire import FrameError, WireFrame, decode
-from poppy_coach.link.zenoh_session import host_token_pattern, open_session, skeleton_key
+from poppy_coach.link.zenoh_session import open_session
 from poppy_coach.skeleton.frame import Frame
 from poppy_coach.skeleton.joints import Joint, Tracking
 

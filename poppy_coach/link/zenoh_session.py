@@ -1,8 +1,7 @@
-"""Zenoh sessions from the link configuration, and the project's key expressions.
+"""Zenoh sessions from the link configuration.
 
 Peer mode with explicit endpoints and multicast scouting off by default: it works on any
 network (clinic Wi-Fi often blocks multicast) and nothing answers that was not asked for.
-The keys (``poppy_coach.link.keys``) are re-exported here.
 """
 
 from __future__ import annotations
@@ -14,12 +13,10 @@ import zenoh
 
 from poppy_coach.config import LinkConfig
 from poppy_coach.errors import ConfigError, TransientError
-from poppy_coach.link.endpoints import endpoint_problem
-from poppy_coach.link.keys import host_token_key, host_token_pattern, skeleton_key
 from poppy_coach.link.security import apply_security
+from poppy_coach.link_checks import endpoint_problem
 
-__all__ = ["LinkUnavailable", "free_tcp_port", "host_token_key", "host_token_pattern",
-           "loopback_link", "open_session", "skeleton_key", "zenoh_config"]
+__all__ = ["LinkUnavailable", "free_tcp_port", "loopback_link", "open_session", "zenoh_config"]
 
 
 def zenoh_config(link: LinkConfig, *, lease: float | None = None) -> zenoh.Config:
