@@ -18,7 +18,9 @@ install: $(BIN)/poppy-coach
 demo: install
 	$(BIN)/poppy-coach demo
 
+# The linter first (settings in pyproject.toml): a second, not worth a test run to find.
 test: install
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q
 
 benchmark: install

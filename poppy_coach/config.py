@@ -96,7 +96,8 @@ class LinkConfig:
     max_pace: float = _key(1.5, "seconds of capture time per second of wall clock above "
                                 "which frames are not assessed (a flood or a replay too "
                                 "fast is no person moving)", minimum=1.0, maximum=100.0)
-    # Security (poppy_coach.link.security, checked by poppy_coach.link_checks; scripts/install.sh sets them on the robot).
+    # Security (poppy_coach.link.security, checked by poppy_coach.link_checks;
+    # scripts/install.sh sets them on the robot).
     tls_ca: str | None = _key(None, "CA certificate of the clinic's link: TLS on every "
                                     "endpoint, all tls/ (empty = no TLS)", path=True)
     tls_certificate: str | None = _key(None, "this node's certificate, signed by the CA "

@@ -47,6 +47,15 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
             item.add_marker(no_hardware)
 
 
+@pytest.fixture
+def robot():
+    """A dummy robot (pypot's simulator), quick to approach and to sample, closed after."""
+    from poppy_coach.robot import open_robot
+    r = open_robot("dummy", monitor_period=0.05, approach_speed=200.0, rate=100.0)
+    yield r
+    r.close()
+
+
 @pytest.fixture(scope="session")
 def small_ctk_fit():
     """The CTK model learned from the copies in tests/data (3 correct, 4 erroneous

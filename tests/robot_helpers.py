@@ -7,17 +7,8 @@ import time
 from collections.abc import Callable
 
 import numpy as np
-import pytest
 
 from poppy_coach.robot.simulated_hand import place
-
-
-@pytest.fixture
-def robot():
-    from poppy_coach.robot import open_robot
-    r = open_robot("dummy", monitor_period=0.05, approach_speed=200.0, rate=100.0)
-    yield r
-    r.close()
 
 
 class Hands(threading.Thread):

@@ -301,7 +301,8 @@ def test_whole_programme_praise_advice_summary_and_records():
     assert [(r["exercise"], r["repetition"], r["global_score"], r["feedback"]) for r in reps] \
         == [("CTK", 1, 92.0, "praise"), ("CTK", 2, 55.0, "advice"), ("CTK", 3, 85.0, "praise"),
             ("RTK", 1, 40.0, "encourage")]
-    assert reps[1]["advice_given"] == "Raise your left arm higher." and reps[0]["advice_given"] is None
+    assert reps[1]["advice_given"] == "Raise your left arm higher."
+    assert reps[0]["advice_given"] is None
     assert reps[1]["error"] == LEFT_LOW and reps[1]["body_parts"]["spine"] == 100.0
     end = rig.records_of("session_end")[0]
     assert end["reason"] == "completed" and end["repetitions"] == 4

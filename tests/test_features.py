@@ -59,7 +59,8 @@ def test_quaternions_unit_and_sign_continuous(rec):
     assert (q[0, :, 0] >= 0).all()
     # Flipping input signs at random changes nothing.
     flips = np.where(np.random.default_rng(0).random(rec.orientations.shape[:2]) < 0.5, -1, 1)
-    q2 = F.pose_features(rec.positions, rec.orientations * flips[..., None]).reshape(q.shape[0], 11, 7)
+    q2 = F.pose_features(rec.positions, rec.orientations * flips[..., None])
+    q2 = q2.reshape(q.shape[0], 11, 7)
     assert np.allclose(q2[..., :4], q)
 
 

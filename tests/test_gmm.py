@@ -32,7 +32,8 @@ def _keraal_features(exercise: str) -> tuple[np.ndarray, ProductManifold]:
     for f in files:
         r = read_recording(f)
         rel = r.positions[:, joints] - r.positions[:, [Joint.SpineShoulder]]
-        spine = np.linalg.norm(r.positions[:, Joint.SpineShoulder] - r.positions[:, Joint.SpineMid], axis=-1)
+        spine = np.linalg.norm(r.positions[:, Joint.SpineShoulder] - r.positions[:, Joint.SpineMid],
+                               axis=-1)
         rel /= spine.mean()
         q = make_sign_continuous(r.orientations[:, joints])
         per_joint = np.concatenate([q, rel], axis=-1).reshape(len(rel), -1)
@@ -77,7 +78,8 @@ def test_em_log_likelihood_never_decreases_on_keraal(exercise):
         assert len(gmm.log_likelihood_history_) > 3
         assert _non_decreasing(gmm.log_likelihood_history_), np.diff(gmm.log_likelihood_history_)
         # The final history entry is the log-likelihood of the fitted model.
-        assert gmm.score_samples(X).sum() == pytest.approx(gmm.log_likelihood_history_[-1], rel=1e-10)
+        assert gmm.score_samples(X).sum() == pytest.approx(gmm.log_likelihood_history_[-1],
+                                                           rel=1e-10)
 
 
 def test_em_log_likelihood_never_decreases_on_synthetic_data():
@@ -104,7 +106,8 @@ def test_bic_without_time_factor():
     """No time factor: seeded initialisation; clusters apart on the sphere and in R^2."""
     m = ProductManifold([Sphere3(), Euclidean(2)])
     rng = np.random.default_rng(1)
-    means = m.project(np.array([[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 3, 0], [0.5, 0.5, 0.5, 0.5, 0, 3]], float))
+    means = m.project(np.array([[1, 0, 0, 0, 0, 0], [0, 1, 0, 0, 3, 0],
+                                [0.5, 0.5, 0.5, 0.5, 0, 3]], float))
     X = _sample(m, means, [_random_cov(rng, 5, 0.05) for _ in range(3)], [100] * 3, 1)
     gmm = RiemannianGMM(max_components=5).fit(X, m)
     assert gmm.n_components_ == 3
@@ -188,7 +191,8 @@ def test_arrays_round_trip_gives_identical_scores():
     gmm = RiemannianGMM(n_components=3).fit(X, SMALL)
     back = RiemannianGMM.from_arrays(_round_trip(gmm.to_arrays()), SMALL)
     np.testing.assert_array_equal(back.score_samples(X), gmm.score_samples(X))
-    np.testing.assert_array_equal(back.score_samples(X, factors=[0, 2]), gmm.score_samples(X, factors=[0, 2]))
+    np.testing.assert_array_equal(back.score_samples(X, factors=[0, 2]),
+                                  gmm.score_samples(X, factors=[0, 2]))
     assert back.manifold_ == SMALL
     assert back.log_likelihood_history_ == gmm.log_likelihood_history_
     assert RiemannianGMM.from_arrays(gmm.to_arrays()).manifold_ == SMALL

@@ -14,7 +14,7 @@ from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, Repetition
                                        SegmentBoundary, SegmentScored, compare_with_offline,
                                        stream_recording)
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.errors import ModelError, RecordingError
+from poppy_coach.errors import ModelError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
 from poppy_coach.skeleton.joints import BODY_PARTS, Tracking
 

@@ -148,9 +148,11 @@ def test_vectorised_over_leading_axes():
     # Every point at every base, the fast path of the GMM.
     bases = M.project(rng.normal(size=(4, M.ambient_dim)))
     pts = x.reshape(-1, M.ambient_dim)
-    np.testing.assert_allclose(M.log_outer(pts, bases), M.log(pts[None], bases[:, None]), atol=1e-15)
+    np.testing.assert_allclose(M.log_outer(pts, bases), M.log(pts[None], bases[:, None]),
+                               atol=1e-15)
     for m in (ProductManifold([Euclidean(2)]), ProductManifold([Sphere3()])):
-        p, b = m.project(rng.normal(size=(6, m.ambient_dim))), m.project(rng.normal(size=(3, m.ambient_dim)))
+        p = m.project(rng.normal(size=(6, m.ambient_dim)))
+        b = m.project(rng.normal(size=(3, m.ambient_dim)))
         np.testing.assert_allclose(m.log_outer(p, b), m.log(p[None], b[:, None]), atol=1e-15)
         assert m.dist(m.karcher_mean(p[:1]), p[0]) < 1e-12
 
@@ -209,7 +211,8 @@ def test_transport_mixture_covariance_matches_dense_transport():
         w = rng.random((6, 4))
         t = m.transport_matrix(src[None], dst[:, None])  # (6, 4, d, d)
         expected = np.einsum("mk,mkij->mij", w, t @ covs[None] @ np.swapaxes(t, -1, -2))
-        np.testing.assert_allclose(m.transport_mixture_covariance(w, covs, src, dst), expected, atol=1e-12)
+        np.testing.assert_allclose(m.transport_mixture_covariance(w, covs, src, dst), expected,
+                                   atol=1e-12)
 
 
 def test_quaternion_product_matrix_is_the_written_out_one_in_c_order():

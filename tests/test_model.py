@@ -160,7 +160,8 @@ def _keraal():
 def evaluated(request):
     root, rows = _keraal()
     rows = [r for r in rows if r["exercise"] == request.param]
-    correct = [(r["file"], read_recording(root / r["file"])) for r in rows if r["label"] == "correct"]
+    correct = [(r["file"], read_recording(root / r["file"]))
+               for r in rows if r["label"] == "correct"]
     errors = [(r["file"], read_recording(root / r["file"]), r["error"], r["body_part"])
               for r in rows if r["label"] == "error"]
     return evaluate_exercise(request.param, correct, errors)

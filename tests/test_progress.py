@@ -74,7 +74,7 @@ def test_a_log_line_during_the_bar_starts_on_a_clean_line():
         root.removeHandler(handler)
     text = screen.getvalue()
     # the bar is wiped (spaces, then a carriage return) before the warning is written
-    assert "reading a (0 s)\r" + " " * len("[........................] learn: 1/2 reading a (0 s)") \
-        + "\ra warning\n" in text
+    bar = "[........................] learn: 1/2 reading a (0 s)"
+    assert "reading a (0 s)\r" + " " * len(bar) + "\ra warning\n" in text
     assert text.endswith("after\n") and "learn: 2/2 reading b" in text
     assert handler.filters == []

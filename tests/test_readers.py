@@ -94,7 +94,8 @@ def _edit(rows, row, column, value):
 @pytest.mark.parametrize("case,expected", [
     ("columns", "row 8"), ("non_numeric", "row 12"), ("nan", "row 5"),
     ("missing_joint", "row 3"), ("too_few", "frames")])
-def test_malformed_keraal_gives_one_error_naming_file_and_row(tmp_path, keraal_rows, case, expected):
+def test_malformed_keraal_gives_one_error_naming_file_and_row(tmp_path, keraal_rows, case,
+                                                              expected):
     rows = keraal_rows[:40]
     if case == "columns":
         rows = _edit(rows, 7, 0, "0.1 0.2")  # one value too many

@@ -6,7 +6,7 @@ import math
 import threading
 import time
 
-from robot_helpers import Hands, robot  # noqa: F401  (the fixture)
+from robot_helpers import Hands
 from poppy_coach.robot import load_exercise, load_move
 from poppy_coach.session.robot_adapter import CoachRobot
 

@@ -11,7 +11,7 @@ import pytest
 from poppy_coach.robot import (ExercisePlayer, Move, MovePlayer, RobotBusy, save_exercise,
                                save_move)
 from poppy_coach.robot.exercise import Cue, Exercise, Step
-from robot_helpers import Sampler, best_shift_error, robot, smooth_step  # noqa: F401
+from robot_helpers import Sampler, best_shift_error, smooth_step
 
 MOTORS = ("r_shoulder_y", "r_elbow_y", "abs_z")
 

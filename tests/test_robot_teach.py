@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from poppy_coach.robot import MotionError, Teacher, load_move, save_move
-from robot_helpers import Hands, robot, smooth_step  # noqa: F401 - robot is a fixture
+from robot_helpers import Hands, smooth_step
 
 START, LENGTH = 0.4, 1.0  # the hands start moving at 0.4 s, for 1 s
 

@@ -97,7 +97,8 @@ def test_a_missing_socket_is_logged_not_raised(tmp_path, caplog):
 SITE, ROBOT = "test", "poppy"
 SPEED = 6.0
 needs_model = pytest.mark.skipif(not model_path("CTK").exists(),
-                                 reason=f"no exercise model {model_path('CTK')} (poppy-coach learn)")
+                                 reason=f"no exercise model {model_path('CTK')} "
+                                        "(poppy-coach learn)")
 
 
 class ServiceProcess:
@@ -470,7 +471,8 @@ def test_start_up_failures_exit_with_one_line(tmp_path):
     assert run.stderr.strip().splitlines()[-1].startswith(
         f"poppy-coach: error: {bad}: key robot.simulatr: unknown key")
     no_robot = tmp_path / "real.toml"
-    no_robot.write_text(f'[robot]\nport = "{tmp_path}/ttyNONE"\n[records]\ndata_dir = "{tmp_path}"\n')
+    no_robot.write_text(f'[robot]\nport = "{tmp_path}/ttyNONE"\n'
+                        f'[records]\ndata_dir = "{tmp_path}"\n')
     run = subprocess.run([sys.executable, "-m", "poppy_coach.cli", "serve", "--config",
                           str(no_robot)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 1

@@ -11,7 +11,6 @@ import pytest
 
 from poppy_coach.robot import Teacher, load_move
 from poppy_coach.robot.simulated_hand import SimulatedHand, chain
-from robot_helpers import robot  # noqa: F401 - a fixture
 
 # A recorded posture lies within this many degrees (every motor) of the guide's path: the
 # hand's tremor (0.15 degrees std) plus the path travelled between two samples at 50 Hz

@@ -123,10 +123,11 @@ def open_end_column(d: np.ndarray) -> int:
     row: the least cost normalised by the lengths of the two sequences aligned,
     D[n-1, j] / (n + j + 1) (a path to (n-1, j) crosses at most n + j cells). Going on
     along y then pays only where y is matched clearly better than the path so far (below
-    about half its mean cell cost, for a path near the diagonal): a part of the movement that is not in x, a held posture
-    included, is not claimed for a slightly lower unnormalised cost per cell. (The mean
-    cost per cell, or the symmetric pattern weighing diagonals twice, claimed most of the
-    held posture of a KERAAL CTK demo cut to its first quarter.)"""
+    about half its mean cell cost, for a path near the diagonal): a part of the movement
+    that is not in x, a held posture included, is not claimed for a slightly lower
+    unnormalised cost per cell. (The mean cost per cell, or the symmetric pattern weighing
+    diagonals twice, claimed most of the held posture of a KERAAL CTK demo cut to its first
+    quarter.)"""
     n, m = d.shape
     return int(np.argmin(d[-1] / (n + np.arange(m) + 1)))
 

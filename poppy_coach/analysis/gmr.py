@@ -112,7 +112,8 @@ def _gmr_block(gmm: RiemannianGMM, c: _Conditioned, t: np.ndarray, tol: float, m
     best = np.argmax(h, axis=1)
     x = out_sub.exp(offset[np.arange(len(t)), best], c.mu_out[best])
     for _ in range(max_iter):
-        pred = out_sub.log_outer(c.mu_out, x) + out_sub.transport(offset, c.mu_out[None], x[:, None])
+        pred = (out_sub.log_outer(c.mu_out, x)
+                + out_sub.transport(offset, c.mu_out[None], x[:, None]))
         step = np.einsum("mk,mkd->md", h, pred)
         if np.max(np.linalg.norm(step, axis=-1)) < tol:
             break

@@ -250,8 +250,10 @@ class ProductManifold:
         for i in idx:
             if not 0 <= i < self.n_factors:
                 raise IndexError(f"factor {i} out of range 0..{self.n_factors - 1}")
-        amb = np.concatenate([np.arange(self.ambient_slices[i].start, self.ambient_slices[i].stop) for i in idx])
-        tan = np.concatenate([np.arange(self.tangent_slices[i].start, self.tangent_slices[i].stop) for i in idx])
+        amb = np.concatenate([np.arange(self.ambient_slices[i].start, self.ambient_slices[i].stop)
+                              for i in idx])
+        tan = np.concatenate([np.arange(self.tangent_slices[i].start, self.tangent_slices[i].stop)
+                              for i in idx])
         return ProductManifold([self.factors[i] for i in idx]), amb, tan
 
     # -- geometry -----------------------------------------------------------------------
@@ -259,7 +261,8 @@ class ProductManifold:
     def _assemble(self, eu: np.ndarray, s3: np.ndarray, order: np.ndarray) -> np.ndarray:
         """Join per-kind results (..., n_eu) and (..., J, k) into factor order."""
         lead = np.broadcast_shapes(eu.shape[:-1], s3.shape[:-2])
-        parts = (np.broadcast_to(eu, lead + eu.shape[-1:]), np.broadcast_to(s3, lead + s3.shape[-2:]).reshape(lead + (-1,)))
+        parts = (np.broadcast_to(eu, lead + eu.shape[-1:]),
+                 np.broadcast_to(s3, lead + s3.shape[-2:]).reshape(lead + (-1,)))
         return np.take(np.concatenate(parts, axis=-1), order, axis=-1)
 
     def log(self, x: np.ndarray, base: np.ndarray) -> np.ndarray:

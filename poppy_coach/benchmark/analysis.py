@@ -71,7 +71,8 @@ class LearnAssessReport:
 
 def learn_and_assess(items: list[tuple[dict, object]], exercise: str,
                      repeat: int = 5) -> LearnAssessReport:
-    """``items``: (index row, recording) of one exercise, as ``cli.options.read_rows`` reads them."""
+    """``items``: (index row, recording) of one exercise, as ``cli.options.read_rows`` reads
+    them."""
     from poppy_coach.analysis.assessment import assess
     from poppy_coach.analysis.model import ExerciseModel
     from poppy_coach.recordings import read_recording

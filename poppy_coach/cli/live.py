@@ -117,7 +117,8 @@ def _live_agreement(args: argparse.Namespace) -> int:
     rows = read_csv(args.index, ("file", "exercise"))
     models = {}  # exercise -> ExerciseModel, loaded when first needed
     differences, same_error = [], 0
-    print(f"{'recording':28s} {'offline':>7s} {'live':>6s} {'diff':>6s}  offline error / live error")
+    print(f"{'recording':28s} {'offline':>7s} {'live':>6s} {'diff':>6s}  "
+          "offline error / live error")
     for row in rows:
         exercise = row["exercise"]
         if exercise not in models:

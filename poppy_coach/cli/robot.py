@@ -39,7 +39,8 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--parts", nargs="+", choices=BODY_PARTS, default=["both_arms"],
                    metavar="PART", help="body parts made compliant and recorded, of "
                                         "%(choices)s (default both_arms)")
-    p.add_argument("--rate", type=positive_float, default=50.0, help="samples per second (default 50)")
+    p.add_argument("--rate", type=positive_float, default=50.0,
+                   help="samples per second (default 50)")
     p.add_argument("--idle-stop", type=float, default=3.0,
                    help="stop after this many seconds without motion (default 3)")
     p.add_argument("--max-duration", type=float, default=120.0,

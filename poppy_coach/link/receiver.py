@@ -182,7 +182,8 @@ class Receiver:
         self.key = skeleton_key(link.site, link.robot)
         self._token_pattern = host_token_pattern(link.site, link.robot)
         self._on_frame, self._on_gap = on_frame, on_gap
-        self._on_host_lost, self._on_host_back, self._on_stall = on_host_lost, on_host_back, on_stall
+        self._on_host_lost, self._on_host_back = on_host_lost, on_host_back
+        self._on_stall = on_stall
         self._stats = ReceiverStats()
         # Three threads count and another may read: a Counter copied while a thread adds a
         # new reason would fail ("dictionary changed size"), so the Counters take a lock.

@@ -53,7 +53,8 @@ def parse_rows(path: str | Path, text: str, allowed_columns: tuple[int, ...]
             values = [float(f) for f in fields[:width]]
         except ValueError:
             bad = next(f for f in fields[:width] if not _is_float(f))
-            raise RecordingError(path, f"non-numeric value {bad!r}", where=f"row {number}") from None
+            raise RecordingError(path, f"non-numeric value {bad!r}",
+                                 where=f"row {number}") from None
         if not np.isfinite(values).all():
             raise RecordingError(path, "NaN or infinite value", where=f"row {number}")
         rows.append(values)

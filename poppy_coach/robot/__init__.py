@@ -22,6 +22,7 @@ from poppy_coach.robot.teach import Teacher
 
 __all__ = [
     "Exercise", "ExercisePlayer", "Move", "MotionError", "MovePlayer", "PARTS", "PlayHandle",
-    "GoalRefused", "Robot", "RobotBusy", "RobotError", "SafetyMonitor", "Teacher", "load_exercise", "load_move",
+    "GoalRefused", "Robot", "RobotBusy", "RobotError", "SafetyMonitor", "Teacher", "load_exercise",
+    "load_move",
     "motors_of", "open_robot", "save_exercise", "save_move",
 ]

@@ -9,8 +9,9 @@
 {motor: C}, "safety_stop": reason or null, "temperature_glitches": n}``: a clinic's
 dashboard (or any subscriber) sees at a glance whether the robot coaches, hears its
 Kinect, drops frames, or runs hot. The frame rate is the frames delivered per second since
-the previous put. The service calls ``tick`` from its main loop (the coach's own thread), so reading the
-coach needs no lock; a put never blocks it (congestion control DROP) and never raises.
+the previous put. The service calls ``tick`` from its main loop (the coach's own thread),
+so reading the coach needs no lock; a put never blocks it (congestion control DROP) and
+never raises.
 
 ``begin`` and ``end`` frame a session: ``end`` logs the link's counts during it and returns
 them for the ``session_end`` record.

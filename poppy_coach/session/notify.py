@@ -46,7 +46,8 @@ class SystemdNotifier:
             return False
         try:
             if self._socket is None:
-                self._socket = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                self._socket = socket.socket(socket.AF_UNIX,
+                                             socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
             # Never blocks: a full socket buffer must not stall the main loop (the watchdog
             # then fires, which is what it is for).
             self._socket.sendto(message.encode("utf-8"), socket.MSG_DONTWAIT, self.address)

@@ -35,7 +35,7 @@ class Recording:
     meta: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
-        t, p, q, s = self.timestamps, self.positions, self.orientations, self.tracking
+        t, p, q = self.timestamps, self.positions, self.orientations
         n = len(t)
         expected = {"timestamps": (n,), "positions": (n, N_JOINTS, 3),
                     "orientations": (n, N_JOINTS, 4), "tracking": (n, N_JOINTS)}
