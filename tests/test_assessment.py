@@ -67,7 +67,7 @@ def test_start_detection_skips_a_still_lead_in(model_file):
     model = ExerciseModel.load(model_file)
     rec = read_recording(KERAAL / "G3-CTK-C-1.txt.gz")
     import numpy as np
-    from poppy_coach.analysis.skeleton import Recording
+    from poppy_coach.skeleton.recording import Recording
     lead = 40
     idx = np.concatenate([np.zeros(lead, dtype=int), np.arange(rec.n_frames)])
     padded = Recording(np.arange(len(idx)) / 20.0, rec.positions[idx], rec.orientations[idx],
@@ -192,8 +192,8 @@ def test_cli_bad_index_names_file_and_row(tmp_path):
 def test_derived_orientations_are_scored_on_positions(model_file):
     """A position-only source (orientations derived: Kinect's bone axes, not its twist) is
     scored on the positions, with their own calibration, and gets no error advice."""
-    from poppy_coach.analysis.orientation import derive_orientations
-    from poppy_coach.analysis.skeleton import Recording
+    from poppy_coach.skeleton.orientation import derive_orientations
+    from poppy_coach.skeleton.recording import Recording
 
     model = ExerciseModel.load(model_file)
 
@@ -247,3 +247,17 @@ def test_cli_assess_in_french_translates_every_line(model_file):
                                           if line.startswith(str(KERAAL)) else line)), line
     assert "bras gauche" in fr[0] and "maintien" in fr[3]
     assert default_advice().sentence("CTK", "E1", "left_arm", "fr") in fr[4]
+
+
+def test_cli_assess_reads_a_blazepose_file(model_file):
+    """``assess`` reads what ``host`` replays: one reader, KERAAL's BlazePose JSON included
+    (MediaPipe seeing the same correct execution as G3-CTK-C-0's Kinect)."""
+    path = KERAAL / "blazepose" / "G3-CTK-C-0.txt.gz"
+    rec = read_recording(path)
+    assert rec.meta["format"] == "blazepose" and rec.orientations_derived
+    done = _cli("assess", model_file, path, "--json")
+    assert done.returncode == 0, done.stderr
+    j = json.loads(done.stdout)
+    assert j["file"] == str(path) and j["frames"] == rec.n_frames
+    _check_schema(j)
+    assert j["error"] is None  # positions only: no error advice

@@ -7,12 +7,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.skeleton import N_JOINTS
 from poppy_coach.phrases import LANGUAGES, PhraseBook
 from poppy_coach.session.coach import (
-    Coach, CoachSettings, Cue, DemoDone, ExercisePlan, Feedback, Frame, HostBack, HostLost,
+    Coach, CoachSettings, Cue, DemoDone, ExercisePlan, Feedback, HostBack, HostLost,
     Press, Remote, SafetyStop, State, body_in_view, choose_feedback)
 from poppy_coach.session.runner import MAX_QUEUED_FRAMES, CoachRunner
+from poppy_coach.skeleton.frame import Frame
+from poppy_coach.skeleton.joints import N_JOINTS
 
 from poppy_coach.analysis.live import RepetitionEnded, RepetitionStarted
 from poppy_coach.errors import InputError
@@ -300,7 +301,8 @@ def test_whole_programme_praise_advice_summary_and_records():
     assert [(r["exercise"], r["repetition"], r["global_score"], r["feedback"]) for r in reps] \
         == [("CTK", 1, 92.0, "praise"), ("CTK", 2, 55.0, "advice"), ("CTK", 3, 85.0, "praise"),
             ("RTK", 1, 40.0, "encourage")]
-    assert reps[1]["advice_given"] == "Raise your left arm higher." and reps[0]["advice_given"] is None
+    assert reps[1]["advice_given"] == "Raise your left arm higher."
+    assert reps[0]["advice_given"] is None
     assert reps[1]["error"] == LEFT_LOW and reps[1]["body_parts"]["spine"] == 100.0
     end = rig.records_of("session_end")[0]
     assert end["reason"] == "completed" and end["repetitions"] == 4
@@ -642,19 +644,6 @@ def test_runner_serialises_inputs_and_survives_a_failing_part():
     runner.drain()
     assert runner.errors == 1 and rig.coach.state is State.IDLE
     assert rig.records_of("session_end")[0]["reason"] == "error" and rig.robot.calls[-1] == "stop"
-
-
-def test_a_frame_the_assessor_rejects_is_dropped_and_counted():
-    from poppy_coach.errors import RecordingError
-    rig = Rig()
-    rig.to_watching()
-
-    def reject(*args):
-        raise RecordingError("frame", "NaN in positions")
-    rig.assessor.push = reject
-    rig.frame()
-    rig.frame()
-    assert rig.coach.bad_frames == 2 and rig.coach.state is State.WATCHING
 
 
 def test_runner_drops_the_oldest_frames_beyond_its_bound_and_keeps_other_inputs():

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis import features as F
-from poppy_coach.analysis.skeleton import BODY_PARTS, UPPER_BODY, Joint
 from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import BODY_PARTS, UPPER_BODY, Joint
 
 DATA = Path(__file__).parent / "data"
 
@@ -59,7 +59,8 @@ def test_quaternions_unit_and_sign_continuous(rec):
     assert (q[0, :, 0] >= 0).all()
     # Flipping input signs at random changes nothing.
     flips = np.where(np.random.default_rng(0).random(rec.orientations.shape[:2]) < 0.5, -1, 1)
-    q2 = F.pose_features(rec.positions, rec.orientations * flips[..., None]).reshape(q.shape[0], 11, 7)
+    q2 = F.pose_features(rec.positions, rec.orientations * flips[..., None])
+    q2 = q2.reshape(q.shape[0], 11, 7)
     assert np.allclose(q2[..., :4], q)
 
 

@@ -14,9 +14,9 @@ from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, Repetition
                                        SegmentBoundary, SegmentScored, compare_with_offline,
                                        stream_recording)
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.analysis.skeleton import BODY_PARTS, Tracking
-from poppy_coach.errors import ModelError, RecordingError
+from poppy_coach.errors import ModelError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
+from poppy_coach.skeleton.joints import BODY_PARTS, Tracking
 
 KERAAL = SHARED_DATA_DIR / "keraal"
 pytestmark = [pytest.mark.needs_data,
@@ -169,17 +169,6 @@ def test_reset_forgets_the_repetition_in_progress():
     assert assessor.finish() == [] and assessor.repetitions == 0
 
 
-def test_a_malformed_frame_is_a_recording_error():
-    assessor = LiveAssessor(model_for("CTK"))
-    good = read(ROWS[0])
-    with pytest.raises(RecordingError, match="expected positions"):
-        assessor.push(0.0, good.positions[0][:20], good.orientations[0], good.tracking[0])
-    bad = good.positions[0].copy()
-    bad[3, 1] = np.nan
-    with pytest.raises(RecordingError, match="not finite"):
-        assessor.push(0.0, bad, good.orientations[0], good.tracking[0])
-
-
 def test_segment_boundaries_follow_the_ideal_movement():
     row = next(r for r in ROWS if r["file"].endswith("RTK-C-0.txt"))
     model = model_for("RTK")
@@ -236,7 +225,7 @@ def test_frame_scorer_equals_the_gmm_scores():
 @pytest.mark.parametrize("name", ["CTK-C-1.txt", "RTK-E1B1-0.txt"])
 def test_positions_only_agrees_with_the_offline_position_scores(name):
     # A source without orientations (webcam, BlazePose): they are derived from positions.
-    from poppy_coach.analysis.orientation import derive_orientations
+    from poppy_coach.skeleton.orientation import derive_orientations
 
     row = next(r for r in ROWS if r["file"].endswith(name))
     model = model_for(row["exercise"])

@@ -6,7 +6,8 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3, qmul
+from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
+from poppy_coach.skeleton.quaternion import qmul
 
 # Time, then two joints as (quaternion, position): the layout the model uses, shortened.
 M = ProductManifold([Euclidean(1), Sphere3(), Euclidean(3), Sphere3(), Euclidean(3)])
@@ -147,9 +148,11 @@ def test_vectorised_over_leading_axes():
     # Every point at every base, the fast path of the GMM.
     bases = M.project(rng.normal(size=(4, M.ambient_dim)))
     pts = x.reshape(-1, M.ambient_dim)
-    np.testing.assert_allclose(M.log_outer(pts, bases), M.log(pts[None], bases[:, None]), atol=1e-15)
+    np.testing.assert_allclose(M.log_outer(pts, bases), M.log(pts[None], bases[:, None]),
+                               atol=1e-15)
     for m in (ProductManifold([Euclidean(2)]), ProductManifold([Sphere3()])):
-        p, b = m.project(rng.normal(size=(6, m.ambient_dim))), m.project(rng.normal(size=(3, m.ambient_dim)))
+        p = m.project(rng.normal(size=(6, m.ambient_dim)))
+        b = m.project(rng.normal(size=(3, m.ambient_dim)))
         np.testing.assert_allclose(m.log_outer(p, b), m.log(p[None], b[:, None]), atol=1e-15)
         assert m.dist(m.karcher_mean(p[:1]), p[0]) < 1e-12
 
@@ -208,20 +211,21 @@ def test_transport_mixture_covariance_matches_dense_transport():
         w = rng.random((6, 4))
         t = m.transport_matrix(src[None], dst[:, None])  # (6, 4, d, d)
         expected = np.einsum("mk,mkij->mij", w, t @ covs[None] @ np.swapaxes(t, -1, -2))
-        np.testing.assert_allclose(m.transport_mixture_covariance(w, covs, src, dst), expected, atol=1e-12)
+        np.testing.assert_allclose(m.transport_mixture_covariance(w, covs, src, dst), expected,
+                                   atol=1e-12)
 
 
 def test_quaternion_product_matrix_is_the_written_out_one_in_c_order():
-    """_left_matrix gathers the components: the same values as writing L(a) out (signed
+    """left_matrix gathers the components: the same values as writing L(a) out (signed
     zeros too) and the same C layout, so products with it sum in the same order."""
-    from poppy_coach.analysis.manifold import _left_matrix
+    from poppy_coach.skeleton.quaternion import left_matrix
 
     a = np.random.default_rng(3).normal(size=(5, 11, 4))
     a[0, 0] = [0.0, -0.0, 0.0, -0.0]
     w, x, y, z = np.moveaxis(a, -1, 0)
     written = np.stack([np.stack(row, axis=-1) for row in
                         ((w, -x, -y, -z), (x, w, -z, y), (y, z, w, -x), (z, -y, x, w))], axis=-2)
-    got = _left_matrix(a)
+    got = left_matrix(a)
     assert np.array_equal(got, written) and np.array_equal(np.signbit(got), np.signbit(written))
     assert got.flags.c_contiguous
     b = np.random.default_rng(4).normal(size=(5, 11, 4))

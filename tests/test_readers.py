@@ -9,13 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from poppy_coach.analysis.orientation import bone_axis_error_degrees, derive_orientations
-from poppy_coach.analysis.quaternion import to_matrix
-from poppy_coach.analysis.skeleton import END_JOINTS, MIN_FRAMES, N_JOINTS, Joint
 from poppy_coach.errors import RecordingError
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
 from poppy_coach.recordings.native import RecordingWriter, write_recording
+from poppy_coach.skeleton.joints import END_JOINTS, N_JOINTS, Joint
+from poppy_coach.skeleton.orientation import bone_axis_error_degrees, derive_orientations
+from poppy_coach.skeleton.quaternion import to_matrix
+from poppy_coach.skeleton.recording import MIN_FRAMES
 
 DATA = Path(__file__).parent / "data"
 KERAAL = DATA / "keraal" / "G3-CTK-C-0.txt.gz"
@@ -93,7 +94,8 @@ def _edit(rows, row, column, value):
 @pytest.mark.parametrize("case,expected", [
     ("columns", "row 8"), ("non_numeric", "row 12"), ("nan", "row 5"),
     ("missing_joint", "row 3"), ("too_few", "frames")])
-def test_malformed_keraal_gives_one_error_naming_file_and_row(tmp_path, keraal_rows, case, expected):
+def test_malformed_keraal_gives_one_error_naming_file_and_row(tmp_path, keraal_rows, case,
+                                                              expected):
     rows = keraal_rows[:40]
     if case == "columns":
         rows = _edit(rows, 7, 0, "0.1 0.2")  # one value too many

@@ -17,12 +17,10 @@ import pytest
 
 zenoh = pytest.importorskip("zenoh")
 
-from poppy_coach.button import control_key  # noqa: E402
-from poppy_coach.link.keys import health_key  # noqa: E402
 from poppy_coach.link.host import Host  # noqa: E402
+from poppy_coach.link.keys import control_key, health_key, results_prefix  # noqa: E402
 from poppy_coach.link.zenoh_session import free_tcp_port, loopback_link, open_session  # noqa: E402
 from poppy_coach.records import SessionRecords, read_session  # noqa: E402
-from poppy_coach.results_publisher import results_prefix  # noqa: E402
 from poppy_coach.session.demo import demo_recordings  # noqa: E402
 from poppy_coach.session.models import model_path  # noqa: E402
 from poppy_coach.session.notify import SystemdNotifier  # noqa: E402
@@ -99,7 +97,8 @@ def test_a_missing_socket_is_logged_not_raised(tmp_path, caplog):
 SITE, ROBOT = "test", "poppy"
 SPEED = 6.0
 needs_model = pytest.mark.skipif(not model_path("CTK").exists(),
-                                 reason=f"no exercise model {model_path('CTK')} (poppy-coach learn)")
+                                 reason=f"no exercise model {model_path('CTK')} "
+                                        "(poppy-coach learn)")
 
 
 class ServiceProcess:
@@ -472,7 +471,8 @@ def test_start_up_failures_exit_with_one_line(tmp_path):
     assert run.stderr.strip().splitlines()[-1].startswith(
         f"poppy-coach: error: {bad}: key robot.simulatr: unknown key")
     no_robot = tmp_path / "real.toml"
-    no_robot.write_text(f'[robot]\nport = "{tmp_path}/ttyNONE"\n[records]\ndata_dir = "{tmp_path}"\n')
+    no_robot.write_text(f'[robot]\nport = "{tmp_path}/ttyNONE"\n'
+                        f'[records]\ndata_dir = "{tmp_path}"\n')
     run = subprocess.run([sys.executable, "-m", "poppy_coach.cli", "serve", "--config",
                           str(no_robot)], capture_output=True, text=True, timeout=60)
     assert run.returncode == 1
