@@ -8,7 +8,8 @@ import pytest
 from poppy_coach.analysis.features import POSE_DIM, recording_features
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.rest_posture import REST_FRAMES, from_rest, rest_offset, trunk_columns
-from poppy_coach.analysis.skeleton import Joint, Recording
+from poppy_coach.skeleton.joints import Joint
+from poppy_coach.skeleton.recording import Recording
 from poppy_coach.paths import MODELS_DIR
 from poppy_coach.recordings import read_recording
 from conftest import KERAAL_COPIES

@@ -23,9 +23,10 @@ from functools import lru_cache
 
 import numpy as np
 
-from poppy_coach.analysis import quaternion
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
-from poppy_coach.analysis.skeleton import BODY_PARTS, N_JOINTS, UPPER_BODY, Joint, Recording
+from poppy_coach.skeleton import quaternion
+from poppy_coach.skeleton.joints import BODY_PARTS, N_JOINTS, UPPER_BODY, Joint
+from poppy_coach.skeleton.recording import Recording
 
 FEATURE_JOINTS: tuple[Joint, ...] = UPPER_BODY
 N_FEATURE_JOINTS = len(FEATURE_JOINTS)

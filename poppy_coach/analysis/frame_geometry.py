@@ -241,7 +241,8 @@ class FrameScorer:
             eye = np.eye(len(tan))
             prec = np.stack([np.linalg.solve(c, eye).T for c in chol])  # U with U U^T = S^-1
             prec = np.triu(prec)
-            const = (-0.5 * len(tan) * _LOG_2PI + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
+            const = (-0.5 * len(tan) * _LOG_2PI
+                     + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
                      + self._log_weights)
             self._parts.append((name, tan, prec, const))
         # Log at the means: conj(mu_k) * x = x @ L(conj mu_k), one fixed matrix per k,

@@ -128,7 +128,8 @@ class RiemannianGMM:
             except np.linalg.LinAlgError:
                 raise ValueError(f"EM with K={k}: a covariance is not positive definite; "
                                  f"increase reg_covar (now {self.reg_covar})") from None
-            bic = -2.0 * fit["log_likelihood_history"][-1] + n_parameters(k, manifold.tangent_dim) * np.log(n)
+            bic = (-2.0 * fit["log_likelihood_history"][-1]
+                   + n_parameters(k, manifold.tangent_dim) * np.log(n))
             self.bic_by_n_components_[k] = float(bic)
             log.debug("K=%d: log-likelihood %.1f after %d iterations, BIC %.1f",
                       k, fit["log_likelihood_history"][-1], fit["n_iter"], bic)
@@ -262,7 +263,8 @@ class RiemannianGMM:
 
     def _marginal(self, factors: Sequence[int] | None):
         """(sub-manifold, ambient index, means, precision factors) for a factor subset."""
-        key = tuple(range(self.manifold_.n_factors)) if factors is None else tuple(int(f) for f in factors)
+        key = (tuple(range(self.manifold_.n_factors)) if factors is None
+               else tuple(int(f) for f in factors))
         if key not in self._marginals:
             sub, amb, tan = self.manifold_.sub_manifold(key)
             cov = self.covariances_[:, tan[:, None], tan[None, :]]
@@ -290,7 +292,8 @@ class RiemannianGMM:
         columns or only those of the chosen factors (in the order given)."""
         return logsumexp(self._weighted_log_prob(X, factors), axis=-1)
 
-    def log_responsibilities(self, X: np.ndarray, factors: Sequence[int] | None = None) -> np.ndarray:
+    def log_responsibilities(self, X: np.ndarray, factors: Sequence[int] | None = None
+                             ) -> np.ndarray:
         """log p(k | x) (..., K), from the marginal over ``factors`` when given."""
         lp = self._weighted_log_prob(X, factors)
         return lp - logsumexp(lp, axis=-1, keepdims=True)
@@ -360,14 +363,16 @@ class RiemannianGMM:
         if stored.sphere_ambient_index.size:
             norms = np.linalg.norm(means[:, stored.sphere_ambient_index], axis=-1)
             if np.abs(norms - 1).max() > 1e-6:
-                raise ModelError(source, "a quaternion of a mean is not unit norm", where="key 'means'")
+                raise ModelError(source, "a quaternion of a mean is not unit norm",
+                                 where="key 'means'")
         try:
             _precision_cholesky(cov)
         except np.linalg.LinAlgError:
             raise ModelError(source, "a covariance is not positive definite",
                              where="key 'covariances'") from None
         n_comp, max_comp, reg, tol, max_iter, seed = hyper.tolist()
-        gmm = cls(None if n_comp < 0 else int(n_comp), int(max_comp), reg, tol, int(max_iter), int(seed))
+        gmm = cls(None if n_comp < 0 else int(n_comp), int(max_comp), reg, tol, int(max_iter),
+                  int(seed))
         gmm.manifold_ = stored
         gmm.n_components_ = k
         gmm.weights_ = weights

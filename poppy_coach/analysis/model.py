@@ -52,13 +52,14 @@ from poppy_coach.analysis.features import (BODY_PART_NAMES, FEATURE_JOINTS, POSE
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.gmr import gmr
 from poppy_coach.analysis.rest_posture import from_rest
-from poppy_coach.analysis.skeleton import BODY_PARTS, Recording
+from poppy_coach.skeleton.joints import BODY_PARTS
+from poppy_coach.skeleton.recording import Recording
 from poppy_coach.errors import ModelError
 from poppy_coach.fileio import atomic_write_bytes
 
 MODEL_FORMAT = "poppy-coach-exercise-model"
-# 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by subject, motion agreement (another movement); 2: calibration over
-# alignment pairs, open-end alignment.
+# 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by
+# subject, motion agreement (another movement); 2: calibration over alignment pairs, open end.
 MODEL_VERSION = 4
 LEVELS: tuple[str, ...] = ("global",) + BODY_PART_NAMES
 DEFAULT_COMPONENTS = 6

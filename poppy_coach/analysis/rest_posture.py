@@ -25,7 +25,7 @@ import numpy as np
 
 from poppy_coach.analysis.features import FEATURE_JOINTS, JOINT_DIM, POSE_DIM
 from poppy_coach.analysis.segmentation import START_MARGIN
-from poppy_coach.analysis.skeleton import Joint
+from poppy_coach.skeleton.joints import Joint
 
 # The trunk's joints whose position moves with posture (SpineShoulder is the origin),
 # shoulders included: how they are held (raised, drawn forward) is posture too. Without
