@@ -100,11 +100,12 @@ def arm_directions(motors, degrees):
 @pytest.mark.parametrize("pose, left, right", [
     # motor angles (the left arm's; the right's mirrored) -> (upper arm, forearm) directions
     # in the URDF frame: x the robot's left, -y its front, z up
-    ({}, ([0, 0, -1], [0, 0, -1]), None),  # arms hanging
-    ({"shoulder_y": -90}, ([0, -1, 0], [0, -1, 0]), None),  # arm forward
-    ({"shoulder_x": 90}, ([1, 0, 0], [1, 0, 0]), ([-1, 0, 0], [-1, 0, 0])),  # out to the side
-    ({"elbow_y": -90}, ([0, 0, -1], [0, -1, 0]), None),  # forearm forward
-    ({"shoulder_y": -90, "elbow_y": -90}, ([0, -1, 0], [0, 0, 1]), None),  # forearm up
+    ({}, ([0, 0, -1], [0, -1, 0]), None),  # poppy-torso's zero: forearm forward
+    ({"elbow_y": 90}, ([0, 0, -1], [0, 0, -1]), None),  # arm hanging straight
+    ({"shoulder_y": -90, "elbow_y": 90}, ([0, -1, 0], [0, -1, 0]), None),  # arm forward
+    ({"shoulder_x": 90, "elbow_y": 90}, ([1, 0, 0], [1, 0, 0]),
+     ([-1, 0, 0], [-1, 0, 0])),  # out to the side
+    ({"shoulder_y": -90}, ([0, -1, 0], [0, 0, 1]), None),  # forearm up
 ])
 def test_motor_angles_give_the_poses_they_mean(pose, left, right):
     motors = LEFT_ARM + RIGHT_ARM
@@ -128,6 +129,19 @@ def test_trunk_angles_turn_and_lean_the_way_they_mean():
     assert neck[2, 0] < -0.02  # bust_x > 0: leaning to the robot's right (-x)
 
 
+def test_the_shipped_moves_show_their_exercise():
+    """In poppy-torso's angles, as imported: CTK's forearms up in front of the face (upper
+    arms forward), at the end of RTK's first move the arms straight out to the sides."""
+    inspire, spread = load_move("cacheTeteInspi"), load_move("ecarteBras")
+    ctk = arm_directions(inspire.motors, inspire.positions[0])
+    rtk = arm_directions(spread.motors, spread.positions[-1])
+    for s, out in (("l", 1.0), ("r", -1.0)):
+        (upper,), (fore,) = ctk[s]
+        assert upper[1] < -0.9 and fore[2] > 0.9, (s, upper, fore)
+        (upper,), (fore,) = rtk[s]
+        assert upper[0] * out > 0.98 and upper @ fore > 0.99, (s, upper, fore)
+
+
 def test_a_mirrored_move_gives_the_mirrored_body():
     """Every KERAAL move and its mirror (parts.mirror_sign, as the robot plays --mirror):
     the arm points and the chest reflect across the sagittal plane (x -> -x), within 1 cm:
@@ -146,10 +160,10 @@ def test_a_mirrored_move_gives_the_mirrored_body():
 
 
 def test_wrist_motors_are_ignored_and_missing_motors_rest():
-    move = Move(np.array([0.0, 1.0]), ("l_wrist_y", "l_elbow_y"), np.array([[0, 0], [90, -90]]))
+    move = Move(np.array([0.0, 1.0]), ("l_wrist_y", "l_elbow_y"), np.array([[0, 90], [90, 0]]))
     angles = urdf_angles(move.motors, move.positions)
     assert "l_wrist_y" not in angles
-    assert np.allclose(angles["l_elbow_y"], np.radians([0, -90]))
+    assert np.allclose(angles["l_elbow_y"], np.radians([0, -90]))  # straight, then bent
     assert np.allclose(angles["l_shoulder_y"], np.radians(90))  # motor 0 -> URDF +90
 
 

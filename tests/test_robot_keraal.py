@@ -9,9 +9,10 @@ import pytest
 
 from poppy_coach.paths import MOTIONS_DIR, SHARED_DATA_DIR
 from poppy_coach.phrases import PhraseBook
-from poppy_coach.robot import MotionError, load_exercise, load_move
-from poppy_coach.robot.keraal_import import (DROPPED_IDS, MOTOR_NAMES, STEP, import_keraal,
-                                             read_keraal_move)
+from poppy_coach.robot import ExercisePlayer, MotionError, load_exercise, load_move
+from poppy_coach.robot.connection import motor_limits, torso_config
+from poppy_coach.robot.keraal_import import (DROPPED_IDS, MOTOR_NAMES, STEP, TORSO_SHIFT,
+                                             import_keraal, read_keraal_move, torso_limits)
 from poppy_coach.robot.motions_list import list_motions
 
 KERAAL_POPPY = SHARED_DATA_DIR / "keraal" / "poppy"
@@ -22,7 +23,8 @@ needs_data = pytest.mark.skipif(not KERAAL_POPPY.exists(),
 @needs_data
 def test_moves_hold_each_motors_last_keyframe():
     raw = json.loads((KERAAL_POPPY / "mov" / "etirementLatGTRev.json").read_text())
-    move = read_keraal_move(KERAAL_POPPY / "mov" / "etirementLatGTRev.json")
+    unlimited = {m: (-np.inf, np.inf) for m in MOTOR_NAMES.values()}
+    move = read_keraal_move(KERAAL_POPPY / "mov" / "etirementLatGTRev.json", unlimited)
     keys = sorted(int(k) for k in raw if k.isdigit())
     np.testing.assert_allclose(move.times, (np.array(keys) - keys[0]) * STEP)
     for motor_id, name in MOTOR_NAMES.items():
@@ -36,8 +38,30 @@ def test_moves_hold_each_motors_last_keyframe():
             if value is not None:
                 last = value
             if last is not None:
-                assert column[i] == pytest.approx(last)
+                assert column[i] == pytest.approx(last + TORSO_SHIFT.get(name, 0.0))
     assert not set(DROPPED_IDS.values()) & set(move.motors)
+
+
+def test_elbows_take_poppy_torsos_zero_and_angles_its_limits(tmp_path, caplog):
+    """KERAAL's elbows read 0 straight, -90 forearm forward (a Poppy Humanoid's zero); a
+    Torso reads 90 and 0. Past a limit, a sample is clamped, said once at import."""
+    (tmp_path / "m.json").write_text(json.dumps({
+        "1": {"44": -90.0, "54": -92.6, "43": 95.0}, "2": {"44": 0.8}, "3": {"44": 1.2}}))
+    with caplog.at_level("INFO", logger="poppy_coach.robot.keraal_import"):
+        move = read_keraal_move(tmp_path / "m.json")
+    column = {m: move.positions[:, move.motors.index(m)] for m in move.motors}
+    np.testing.assert_allclose(column["l_elbow_y"], [0.0, 90.0, 90.0])
+    np.testing.assert_allclose(column["r_elbow_y"], [-2.6] * 3)
+    np.testing.assert_allclose(column["l_arm_z"], [90.0] * 3)
+    (record,) = caplog.records
+    assert record.getMessage() == ("m.json: clamped to poppy-torso's motor limits: l_arm_z "
+                                   "3 samples by up to 5.0 deg, l_elbow_y 2 samples by up to "
+                                   "1.2 deg")
+
+
+def test_the_import_limits_are_the_dummy_robots(robot):
+    assert motor_limits(torso_config()) == robot.limits
+    assert set(torso_limits()) == set(MOTOR_NAMES.values())
 
 
 @needs_data
@@ -113,3 +137,27 @@ def test_bad_keraal_files_name_the_fault(tmp_path):
         "description": {"start": "inspire.mp3"}}))
     with pytest.raises(MotionError, match=r"xKine.json: description\['start'\]: a cue's key"):
         import_keraal(tmp_path, tmp_path / "out")
+
+
+def test_shipped_moves_lie_within_the_torsos_limits(robot):
+    """Every sample of every shipped move, and of its mirror (the left and right elbows'
+    limits differ), is a goal the robot takes as it is."""
+    moves = [row[1] for row in list_motions(MOTIONS_DIR) if row[0] == "move"]
+    assert len(moves) == 15
+    for name in moves:
+        for move in (load_move(name), load_move(name).mirrored()):
+            motors = [m for m in move.motors if m in robot.limits]
+            for row in move.only(motors).positions:
+                goals = dict(zip(motors, row))
+                assert robot.clip(goals) == goals, name
+
+
+@pytest.mark.slow
+def test_every_shipped_exercise_replays_on_the_dummy_without_a_warning(robot, caplog):
+    """As the coach plays them (and mirrored), 50 times faster: no clipping, no warning."""
+    for name in ("CTK", "ELK", "RTK"):
+        for mirror in (False, True):
+            with caplog.at_level("WARNING"):
+                handle = ExercisePlayer(robot).play(name, 50, mirror=mirror)
+                assert handle.wait(30) and handle.error is None
+            assert not caplog.records, (name, mirror, caplog.text)

@@ -243,6 +243,14 @@ def test_goals_beyond_the_limits_are_clipped(watched, caplog):
     assert robot.positions(["head_y"])["head_y"] == pytest.approx(lo, abs=0.01)
     assert "beyond its limits" in caplog.text
     assert robot.set_goals({"l_shoulder_x": 500})["l_shoulder_x"] == robot.limits["l_shoulder_x"][1]
+    # a goal interpolated between two samples at a limit may round past it: no warning
+    caplog.clear()
+    top = robot.limits["abs_z"][1]
+    with caplog.at_level(logging.WARNING):
+        assert robot.set_goals({"abs_z": top * (1 + 1e-15)}) == {"abs_z": top}
+        assert not caplog.records
+        robot.set_goals({"abs_z": top + 0.1})
+    assert "goal 80.1 of abs_z is beyond its limits [-80, 80]: clipped" in caplog.text
 
 
 def test_emergency_stop_makes_every_motor_compliant_at_once(watched):

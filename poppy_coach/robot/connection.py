@@ -64,6 +64,19 @@ def torso_config(wrists: bool = False, port: str = "auto",
     return config
 
 
+def motor_limits(config: Mapping[str, Any]) -> dict[str, tuple[float, float]]:
+    """{motor: (lo, hi)} of a pypot configuration, in degrees as moves store them (pypot's
+    present_position): a configuration's ``angle_limit`` is in the motor's raw degrees, which
+    pypot reads as (raw if direct else -raw) - offset; so poppy-torso's left elbow, raw
+    [-140, 0] with offset -90, is [-50, 90]. Without opening a robot (the KERAAL import)."""
+    limits = {}
+    for name, motor in config["motors"].items():
+        sign = 1.0 if motor["orientation"] == "direct" else -1.0
+        ends = [sign * float(raw) - float(motor["offset"]) for raw in motor["angle_limit"]]
+        limits[name] = (min(ends), max(ends))
+    return limits
+
+
 def open_robot(simulator: str | None = None, *,
                port: str = "auto", wrists: bool = False,
                config_path: str | os.PathLike | None = None,

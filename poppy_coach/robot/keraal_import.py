@@ -6,7 +6,10 @@
   a Poppy Humanoid's trunk) have no motor on a Poppy Torso and are dropped; the wrist
   motors 45, 46, 55, 56 are kept (played when the robot is opened with ``wrists=True``).
   The per-part ``speed`` (a goto duration, 0.2 or 0.4 s) is kept as metadata only: linear
-  interpolation between keyframes 0.2 s apart already gives that motion.
+  interpolation between keyframes 0.2 s apart already gives that motion. The elbows are
+  turned into poppy-torso's zero (``TORSO_SHIFT``), and every angle is clamped to the
+  motor's limits in poppy-torso's configuration, said once per move in the log: a shipped
+  move then plays on a Torso as written, without clipping.
 - ``exo/<name>Kine.json``: ``fichierN`` = N-th move (``namefile``, ``pause`` in s,
   ``vitesse`` 1-10), ``description`` = audio cue at a step of the exercise's timeline,
   ``instructions`` = standing reminders. The timeline counts each move's ``nb_temps``
@@ -18,11 +21,13 @@
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
 from poppy_coach.paths import MOTIONS_DIR
+from poppy_coach.robot.connection import motor_limits, torso_config
 from poppy_coach.robot.exercise import Cue, Exercise, Step, save_exercise
 from poppy_coach.robot.moves import Move, MotionError, read_json_object, save_move
 
@@ -38,6 +43,15 @@ MOTOR_NAMES = {
     45: "l_wrist_y", 46: "l_wrist_x", 55: "r_wrist_y", 56: "r_wrist_x",
 }
 DROPPED_IDS = {31: "abs_y", 32: "abs_x"}  # a Poppy Humanoid's, not on a Torso
+
+# The KERAAL moves give the elbows the Poppy Humanoid's zero (its pypot configuration has
+# elbow offset 0: 0 = arm straight, -90 = forearm forward). poppy-torso's configuration
+# gives the same motors offset -90, so on a Torso the same pose reads 90 degrees higher
+# (90 = straight, 0 = forearm forward; limits [-50, 90] left, [-57, 90] right): unshifted,
+# the CTK forearms (down to -92.6) would be clipped to full flexion.
+TORSO_SHIFT = {"l_elbow_y": 90.0, "r_elbow_y": 90.0}
+
+Limits = Mapping[str, tuple[float, float]]
 
 EXERCISES = {  # KERAAL file stem -> (project name, title)
     "cacheTeteKine": ("CTK", "Hiding face: open and close the arms while breathing"),
@@ -74,8 +88,14 @@ INSTRUCTION_PHRASES = {
 }
 
 
-def read_keraal_move(path: str | Path) -> Move:
-    """A KERAAL ``mov/*.json`` as a Move (times (k-1)*0.2 s for keyframe k)."""
+def torso_limits() -> dict[str, tuple[float, float]]:
+    """The motor limits of poppy-torso's configuration, with the KERAAL robot's wrists."""
+    return motor_limits(torso_config(wrists=True))
+
+
+def read_keraal_move(path: str | Path, limits: Limits | None = None) -> Move:
+    """A KERAAL ``mov/*.json`` as a Move (times (k-1)*0.2 s for keyframe k) in poppy-torso's
+    angles, clamped to ``limits`` (default :func:`torso_limits`)."""
     path = Path(path)
     doc = read_json_object(path)
     frames = sorted((int(k), v) for k, v in doc.items() if k.isdigit())
@@ -95,7 +115,8 @@ def read_keraal_move(path: str | Path) -> Move:
             if isinstance(angle, bool) or not isinstance(angle, (int, float)):
                 raise MotionError(path, f"angle must be a number, not {angle!r}",
                                   where=f"keyframe {k}, motor {motor_id}")
-            series.setdefault(MOTOR_NAMES[mid], {})[k] = float(angle)
+            name = MOTOR_NAMES[mid]
+            series.setdefault(name, {})[k] = float(angle) + TORSO_SHIFT.get(name, 0.0)
     motors = [m for m in MOTOR_NAMES.values() if m in series]
     ks = [k for k, _ in frames]
     rows = np.empty((len(ks), len(motors)))
@@ -105,11 +126,31 @@ def read_keraal_move(path: str | Path) -> Move:
         for i, k in enumerate(ks):
             value = known.get(k, value)
             rows[i, j] = value
+    _clamp(rows, motors, torso_limits() if limits is None else limits, path)
     times = (np.array(ks) - ks[0]) * STEP
     return Move(times, tuple(motors), rows, 1.0 / STEP,
                 {"name": path.stem, "source": f"KERAAL robot demonstration {path.name}",
+                 "conversion": "elbows +90 (poppy-torso's zero), clamped to its limits",
                  "keraal_speed": doc.get("speed", {}),
                  "keraal_nb_temps": doc.get("nb_temps", len(ks))})
+
+
+def _clamp(rows: np.ndarray, motors: list[str], limits: Limits, path: Path) -> None:
+    """Clamp ``rows`` (samples x motors) in place to each motor's limits, logging what moved:
+    a few KERAAL samples sit just past a stop (straight elbows by up to 1.2 degrees), and
+    the upper-arm rotations of rotationTronc* go past arm_z's +-90, where a Torso stops."""
+    clamped = []
+    for j, motor in enumerate(motors):
+        lo, hi = limits[motor]
+        column = rows[:, j]
+        past = np.maximum(lo - column, column - hi)
+        count = int((past > 0).sum())
+        if count:
+            clamped.append(f"{motor} {count} sample{'s' * (count > 1)} by up to "
+                           f"{past.max():.1f} deg")
+            np.clip(column, lo, hi, out=column)
+    if clamped:
+        log.info("%s: clamped to poppy-torso's motor limits: %s", path.name, ", ".join(clamped))
 
 
 def read_keraal_exercise(path: str | Path, nb_temps: dict[str, int]) -> Exercise:
@@ -175,9 +216,9 @@ def import_keraal(source: str | Path, directory: str | Path = MOTIONS_DIR) -> li
     move_files = sorted((source / "mov").glob("*.json"))
     if not move_files:
         raise MotionError(source / "mov", "no KERAAL move files (*.json) here")
-    written, nb_temps = [], {}
+    written, nb_temps, limits = [], {}, torso_limits()
     for f in move_files:
-        move = read_keraal_move(f)
+        move = read_keraal_move(f, limits)
         nb_temps[f.stem] = int(move.meta["keraal_nb_temps"])
         written.append(save_move(move, f.stem, directory))
     for f in sorted((source / "exo").glob("*Kine.json")):

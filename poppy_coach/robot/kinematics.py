@@ -8,19 +8,20 @@ pypot's own ikpy chains of the Torso do not build under numpy 2 (docs/robot.md).
 
 Frames. The URDF's base frame: x the robot's left, -y its front, z up. Its joint zero is
 the CAD pose, arms stretched out to the sides; the motor angles of moves (pypot's
-``present_position``, degrees) have their zero with the arms hanging, and the KERAAL robot
-(whose moves ship in motions/) gives the left and right arm the same sign for the same
-motion (parts.mirror_sign). ``JOINT_MAP`` turns motor angles into URDF angles,
-q = sign * (angle + offset); it was set and is checked (tests/test_kinematics.py) on poses
-whose meaning is known: zero = arms hanging, shoulder_y -90 = arm forward, shoulder_x +90
-(left) / -90 (right) = arm out to the side, elbow_y -90 = forearm forward, abs_z > 0 = the
+``present_position``, degrees, with poppy-torso's offsets) have their zero with the upper
+arms hanging and the forearms forward, and the KERAAL robot (whose moves ship in motions/)
+gives the left and right arm the same sign for the same motion (parts.mirror_sign).
+``JOINT_MAP`` turns motor angles into URDF angles, q = sign * (angle + offset); it was set
+and is checked (tests/test_kinematics.py) on poses whose meaning is known: zero = upper arms
+hanging, forearms forward, elbow_y +90 = arm straight, shoulder_y -90 = upper arm forward,
+shoulder_x +90 (left) / -90 (right) = upper arm out to the side, abs_z > 0 = the
 trunk turned to the robot's left, bust_x > 0 = leaning to its right (the KERAAL flank
 stretch raises the left arm and leans away from it), bust_y > 0 = leaning forward, and
 every mirrored pose giving the mirrored body. Of the four sign/offset sets per arm that
 give those poses (equivalent up to half turns), the one kept puts the KERAAL moves inside
-the URDF's limits of shoulder_y and elbow_y. pypot's own conversion for ikpy (angle +
-config offset, config direction) does not give these poses with this URDF (its zero pose
-has the right arm straight up), so it is not used.
+the URDF's limits of shoulder_y and elbow_y. pypot's own conversion for ikpy, (angle +
+config offset) * config direction, is the same but for r_shoulder_x, bust_x and head_y,
+whose signs it flips: its zero pose has the right arm straight up, so it is not used.
 """
 
 from __future__ import annotations
@@ -40,9 +41,9 @@ JOINT_MAP: dict[str, tuple[float, float]] = {
     "abs_z": (1.0, 0.0), "bust_y": (-1.0, 0.0), "bust_x": (1.0, 0.0),
     "head_z": (1.0, 0.0), "head_y": (1.0, 0.0),  # the head enters no feature
     "l_shoulder_y": (1.0, 90.0), "l_shoulder_x": (-1.0, -90.0),
-    "l_arm_z": (-1.0, 0.0), "l_elbow_y": (1.0, 0.0),
+    "l_arm_z": (-1.0, 0.0), "l_elbow_y": (1.0, -90.0),
     "r_shoulder_y": (-1.0, 90.0), "r_shoulder_x": (1.0, 90.0),
-    "r_arm_z": (-1.0, 0.0), "r_elbow_y": (-1.0, 0.0),
+    "r_arm_z": (-1.0, 0.0), "r_elbow_y": (-1.0, -90.0),
 }
 _MOVING = ("revolute", "continuous")
 

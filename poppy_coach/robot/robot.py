@@ -23,6 +23,10 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
+# Degrees past a limit that clip() corrects without a warning: the float rounding of a goal
+# interpolated between two samples at the limit itself (-90 may come out as -90.00000000001).
+CLIP_ROUNDING = 1e-6
+
 
 class RobotError(RuntimeError):
     """A motor or the bus failed (an exception from pypot, a motor error, a lost bus)."""
@@ -42,7 +46,8 @@ class Robot:
     :param pypot_robot: the pypot robot object.
     :param simulated: True for pypot's dummy simulator.
     :param rest_posture: goal positions of the rest posture (default: every motor at 0,
-        Poppy's own initial posture: upright, arms along the body).
+        the Poppy Torso's own initial posture: upright, upper arms along the body, forearms
+        forward).
     :param approach_speed: degrees/s at most when going to a posture (first frame, rest).
     :param rate: goal updates per second of every motion.
     :param port: the serial port it was opened on (None for a simulator), for messages.
@@ -115,7 +120,7 @@ class Robot:
                 continue
             lo, hi = self.limits[name]
             v = min(max(float(value), lo), hi)
-            if v != value and name not in self._clipped:
+            if abs(v - value) > CLIP_ROUNDING and name not in self._clipped:
                 self._clipped.add(name)  # once per motor and motion: no log flood at 50 Hz
                 log.warning("goal %.1f of %s is beyond its limits [%.0f, %.0f]: clipped",
                             value, name, lo, hi)
