@@ -21,17 +21,19 @@ def reporter(clock):
 def test_put_every_period_and_at_each_change_of_state():
     clock = [100.0]
     health, receiver, puts = reporter(clock)
-    health.tick("idle", "idle")  # the first at once
+    watching = "watching: CTK, 0 of 2 repetitions done"
+    health.tick("idle", lambda: "idle")  # the first at once
     clock[0] = 102.0
     receiver.stats = ReceiverStats(received=65, delivered=60, dropped=Counter(too_fast=5))
-    health.tick("idle", "idle")  # within the period, same state: nothing
-    health.tick("watching", "watching: CTK, 0 of 2 repetitions done")  # a change: at once
+    health.tick("idle", lambda: "idle")  # within the period, same state: nothing
+    health.tick("watching", lambda: watching)  # a change: at once
     clock[0] = 106.0
-    health.tick("watching", "watching: CTK, 0 of 2 repetitions done")
+    health.tick("watching", lambda: watching)
     clock[0] = 107.0
     receiver.stats = ReceiverStats(received=95, delivered=90, dropped=Counter(too_fast=5))
-    health.tick("watching", "watching: CTK, 0 of 2 repetitions done")  # period passed
+    health.tick("watching", lambda: watching)  # period passed
     assert [p["state"] for p in puts] == ["idle", "watching", "watching"]
+    assert puts[1]["status"] == watching
     assert puts[0]["frame_rate"] is None and puts[1]["frame_rate"] == 30.0
     assert puts[2]["frame_rate"] == 6.0  # 30 frames in the 5 s since the previous put
     assert puts[1]["link"]["dropped"] == {"too_fast": 5} and puts[1]["host_alive"]
@@ -49,4 +51,24 @@ def test_session_counts_and_a_failing_put():
     assert counts["received"] == 15 and counts["delivered"] == 10 and counts["lost"] == 3
     assert counts["dropped"] == {"too_late": 5}
     health.put = lambda data: (_ for _ in ()).throw(OSError("network down"))
-    health.tick("idle", "idle")  # logged, never raised
+    health.tick("idle", lambda: "idle")  # logged, never raised
+
+
+def test_the_host_and_a_safety_stop_are_put_at_once_and_the_status_asked_only_then():
+    clock = [0.0]
+    health, receiver, puts = reporter(clock)
+    asked = []
+
+    def status():
+        asked.append(clock[0])
+        return "idle"
+
+    for t in range(100):  # 10 s of a 10 Hz loop, the host leaving at 2 s, a stop at 3.5 s
+        clock[0] = t / 10
+        receiver.host_alive = clock[0] < 2.0
+        health.robot.safety_stopped = "overheating: head_z 56 C" if clock[0] >= 3.5 else None
+        health.tick("idle", status)
+    assert [(p["host_alive"], p["safety_stop"]) for p in puts] == [
+        (True, None), (False, None), (False, "overheating: head_z 56 C"),
+        (False, "overheating: head_z 56 C")]
+    assert asked == [0.0, 2.0, 3.5, 8.5]  # the heartbeat: 5 s after the last put

@@ -461,6 +461,64 @@ def test_in_process_mock_button_and_overheating_motor(tmp_path):
     assert end["reason"] == "safety" and "overheating" in end["detail"]
 
 
+@needs_model
+@pytest.mark.slow
+def test_the_loop_puts_health_at_each_change_and_a_heartbeat_between(tmp_path):
+    """The service's own loop, idle then starting a session: the health key is put at
+    once when the state changes, otherwise once a period, and the coach's status line is
+    asked for a put, not at every turn of the loop."""
+    from gpiozero.pins.mock import MockFactory
+
+    from poppy_coach.config import (Config, ExerciseEntry, RecordsConfig, RobotConfig,
+                                    SessionConfig, VoiceConfig)
+    from poppy_coach.session.service import LOOP_PERIOD, CoachService
+
+    config = Config(robot=RobotConfig(simulator="dummy", speed=4.0),
+                    link=loopback_link(free_tcp_port(), listen=True, site=SITE, robot=ROBOT),
+                    session=SessionConfig(programme=[ExerciseEntry("CTK", 2)], language="en",
+                                          patient="T-3"),
+                    voice=VoiceConfig(engine="none"), records=RecordsConfig(data_dir=str(tmp_path)))
+    notifier = SystemdNotifier({})
+    changes: list[tuple[float, str]] = []  # the coach tells its notifier of each change
+    notifier.status = lambda text: changes.append((time.monotonic(), text))
+    service = CoachService(config, pin_factory=MockFactory(), keyboard=False, notifier=notifier)
+    stop = threading.Event()
+    loop = threading.Thread(target=service.run, args=(stop,), daemon=True)
+    puts: list[tuple[float, dict]] = []
+    asked = []
+    try:
+        service.start()
+        period = service.health.period = 1.0
+        put = service.health.put
+        service.health.put = lambda data: (puts.append((time.monotonic(), json.loads(data))),
+                                           put(data))
+        status = service.coach.status
+        service.coach.status = lambda: asked.append(1) or status()
+        loop.start()
+        time.sleep(2.6)  # idle: the first put, then two heartbeats
+        idle = len(puts)
+        time.sleep(0.3)  # mid-period
+        service.button.pin.drive_low()
+        time.sleep(0.1)
+        service.button.pin.drive_high()
+        time.sleep(1.5)
+        seen, calls = list(changes), len(asked)  # not the session's end at the close
+    finally:
+        stop.set()
+        loop.join(5)
+        service.close()
+    beats = [t for t, doc in puts[:idle]]
+    assert [doc["state"] for _, doc in puts[:idle]] == ["idle"] * 3
+    assert all(period <= b - a < period + 0.3 for a, b in zip(beats, beats[1:]))
+    assert seen, "the press started no session"
+    for t, text in seen:  # each change is put within a few turns of the loop
+        assert any(0 <= when - t < 5 * LOOP_PERIOD + 0.2 for when, _ in puts), (text, puts)
+    assert puts[idle][0] - beats[-1] < period  # not the heartbeat: the change itself
+    assert puts[-1][1]["status"] == seen[-1][1]
+    turns = 4.5 / LOOP_PERIOD
+    assert calls <= len(puts) + len(seen) < turns / 5
+
+
 def test_start_up_failures_exit_with_one_line(tmp_path):
     """A bad key: exit 2 (the unit does not restart); no robot on the bus: exit 1 (it does)."""
     bad = tmp_path / "bad.toml"

@@ -1,17 +1,20 @@
 """The service's health on zenoh, and the link's counts per session (docs/session.md).
 
-    poppy-coach/<site>/<robot>/health     JSON, put every ``period`` seconds (5) and at
-                                          each change of the coach's state
+    poppy-coach/<site>/<robot>/health     JSON, put at once when the coach's state, the
+                                          host's presence or the safety stop changes,
+                                          and every ``period`` seconds (5) as a heartbeat
 
 ``{"format": "poppy-coach-health", "version": 1, "time": ISO-8601 UTC, "state": "watching",
 "status": "watching: CTK, 2 of 5 repetitions done", "host_alive": true, "frame_rate": 29.9,
 "link": {received, delivered, lost, gaps, dropped: {reason: n}, ...}, "temperatures":
 {motor: C}, "safety_stop": reason or null, "temperature_glitches": n}``: a clinic's
 dashboard (or any subscriber) sees at a glance whether the robot coaches, hears its
-Kinect, drops frames, or runs hot. The frame rate is the frames delivered per second since
-the previous put. The service calls ``tick`` from its main loop (the coach's own thread),
-so reading the coach needs no lock; a put never blocks it (congestion control DROP) and
-never raises.
+Kinect, drops frames, or runs hot; a subscriber that hears nothing for two periods knows
+the service is gone. The frame rate is the frames delivered per second since the previous
+put. The service calls ``tick`` at every turn of its main loop (the coach's own thread, so
+reading the coach needs no lock): a tick compares three values and builds the document
+(the coach's status line, the link's counts, the temperatures) only when it puts it. A put
+never blocks the loop (congestion control DROP) and never raises.
 
 ``begin`` and ``end`` frame a session: ``end`` logs the link's counts during it and returns
 them for the ``session_end`` record.
@@ -48,19 +51,23 @@ class HealthReporter:
         self.period = period
         self.clock = clock
         self._last_put: tuple[float, int] | None = None  # (clock, frames delivered)
-        self._last_state: str | None = None
+        self._last_said: tuple[str, bool, str | None] | None = None  # what a change puts
         self._session_start: Any = None
 
-    def tick(self, state: str, status: str) -> None:
-        """Put the health document if ``period`` has passed since the last one, or the
-        coach's state changed."""
-        now = self.clock()
-        due = self._last_put is None or now - self._last_put[0] >= self.period
-        if self.put is None or not (due or state != self._last_state):
+    def tick(self, state: str, status: Callable[[], str]) -> None:
+        """Put the health document if the coach's ``state``, the host's presence or the
+        safety stop changed since the last put, or ``period`` has passed; ``status`` (the
+        coach's status line) is asked only then."""
+        if self.put is None:
             return
-        self._last_state = state
+        now = self.clock()
+        said = (state, self.receiver.host_alive, self.robot.safety_stopped)
+        due = self._last_put is None or now - self._last_put[0] >= self.period
+        if not due and said == self._last_said:
+            return
+        self._last_said = said
         try:
-            self.put(json.dumps(self.document(state, status, now)).encode())
+            self.put(json.dumps(self.document(state, status(), now)).encode())
         except Exception as e:  # the network is never a reason to stop coaching
             log.warning("could not publish the health key: %s", e)
 

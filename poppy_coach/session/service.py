@@ -226,7 +226,7 @@ class CoachService:
             self.runner.step(LOOP_PERIOD)
             self.notifier.watchdog()
             if self.health is not None:
-                self.health.tick(self.coach.state.value, self.coach.status())
+                self.health.tick(self.coach.state.value, self.coach.status)
             if until_idle:
                 started = started or self.coach.state is not State.IDLE
                 if started and self.coach.state is State.IDLE:
