@@ -57,8 +57,9 @@ from poppy_coach.errors import ModelError
 from poppy_coach.fileio import atomic_write_bytes
 
 MODEL_FORMAT = "poppy-coach-exercise-model"
-# 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by subject, motion agreement (another movement); 2: calibration over
-# alignment pairs, open-end alignment.
+# 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by
+# subject, motion agreement (another movement); 2: calibration over alignment pairs,
+# open-end alignment.
 MODEL_VERSION = 4
 LEVELS: tuple[str, ...] = ("global",) + BODY_PART_NAMES
 DEFAULT_COMPONENTS = 6
