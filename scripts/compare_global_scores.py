@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """How to combine the body parts into the global score, judged on people the model never
-saw: the measurement behind ``model.with_global_of_parts``.
+saw: the measurement behind ``calibration.with_global_of_parts``.
 
     .venv/bin/python scripts/compare_global_scores.py [INDEX] [MOVEMENT,...] [REG_COVAR]
 
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis import model
+from poppy_coach.analysis import calibration
 from poppy_coach.analysis.cross_subject import Execution, detection_auc, leave_one_subject_out
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.paths import SHARED_DATA_DIR
@@ -42,7 +42,7 @@ def main() -> None:
                  else sorted({r["exercise"] for r in rows}))
     hyper = {"reg_covar": float(sys.argv[3])} if len(sys.argv) > 3 else {}
     # Keep every level as calibrated: "global" stays the joint log-likelihood's score.
-    model.with_global_of_parts = dict
+    calibration.with_global_of_parts = dict
     for movement in movements:
         executions = [Execution(r["file"], read_recording(index.parent / r["file"]),
                                 r["subject"], r["label"] == "correct")

@@ -13,7 +13,8 @@ import pytest
 
 from poppy_coach.analysis.cross_subject import (Execution, detection_auc,
                                                 leave_one_subject_out)
-from poppy_coach.analysis.model import MAX_FOLDS, ExerciseModel, calibration_folds
+from poppy_coach.analysis.fitting import MAX_FOLDS, calibration_folds
+from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
 
@@ -70,7 +71,7 @@ def test_every_execution_is_scored_by_a_model_that_never_saw_its_person():
     assert result.subjects == ["s01", "s02", "s03"]
     assert len(result.scores) == 18
     assert all(0.0 <= s.global_score <= 100.0 for s in result.scores)
-    # The global score is the mean of the body parts' (model.with_global_of_parts).
+    # The global score is the mean of the body parts' (calibration.with_global_of_parts).
     assert all(s.global_score == pytest.approx(np.mean(list(s.body_parts.values())))
                for s in result.scores)
 

@@ -251,7 +251,7 @@ def test_pose_distances_equal_the_manifold_distances():
 
 
 def test_batch_scores_equal_the_model_frame_log_likelihoods():
-    from poppy_coach.analysis.model import LEVELS, frame_log_likelihood, level_factors
+    from poppy_coach.analysis.scoring import LEVELS, frame_log_likelihood, level_factors
 
     model = model_for("RTK")
     scorer = FrameScorer(model.gmm, {lv: level_factors(lv) for lv in LEVELS})

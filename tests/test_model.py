@@ -10,8 +10,11 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis.assessment import segment_scores
+from poppy_coach.analysis.calibration import level_percents
 from poppy_coach.analysis.evaluation import evaluate_exercise
-from poppy_coach.analysis.model import LEVELS, MODEL_VERSION, ExerciseModel, level_percents
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.analysis.model_file import MODEL_VERSION
+from poppy_coach.analysis.scoring import LEVELS
 from poppy_coach.errors import ModelError
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.recordings import read_recording
@@ -199,7 +202,7 @@ def test_steps_not_reached_score_zero(small):
 def held_out(request):
     """Per exercise: each correct demo with the model fitted without it (``loo_cores``) and
     that fold's calibration, as in the evaluation; plus the erroneous recordings."""
-    from poppy_coach.analysis.model import calibration_from
+    from poppy_coach.analysis.calibration import calibration_from
 
     root, rows = _keraal()
     rows = [r for r in rows if r["exercise"] == request.param]

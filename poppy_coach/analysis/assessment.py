@@ -3,7 +3,7 @@ analysis): global score, body-part scores, temporal segments, recognised error a
 
 The recording is trimmed by start detection, aligned to the ideal movement by open-end DTW,
 scored on the pairs (frame, ideal step) of the alignment (log-likelihood under the GMM,
-calibrated to percent; ideal steps never reached score 0: ``model.Calibration``). Segments
+calibrated to percent; ideal steps never reached score 0: ``calibration.Calibration``). Segments
 are the key-frame segments of the ideal movement (both strategies), mapped onto the
 recording's frames through the alignment (each frame in one segment), each scored on its
 own pairs and steps; a segment the execution never reached scores 0 on an empty frame range
@@ -19,7 +19,8 @@ import numpy as np
 from poppy_coach.analysis.advice import AdviceBook, default_advice
 from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, split_label
 from poppy_coach.analysis.features import BODY_PART_NAMES
-from poppy_coach.analysis.model import LEVELS, ExerciseModel, Scored
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.analysis.scoring import LEVELS, Scored
 from poppy_coach.analysis.segmentation import STRATEGIES
 from poppy_coach.skeleton.recording import Recording
 
@@ -59,7 +60,7 @@ class Assessment:
     start: int
     n_frames: int
     recognised: bool = True  # False: another movement than this exercise (no advice)
-    motion_agreement: float = 1.0  # model.motion_agreement
+    motion_agreement: float = 1.0  # scoring.motion_agreement
 
     def to_json(self) -> dict:
         """A JSON-able dict (schema in docs/analysis.md)."""

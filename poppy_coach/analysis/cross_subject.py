@@ -17,7 +17,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from poppy_coach.analysis.features import BODY_PART_NAMES
-from poppy_coach.analysis.model import LEVELS, ExerciseModel
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.analysis.scoring import LEVELS
 from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
@@ -123,7 +124,7 @@ class OnePersonShift:
 def one_person_shifts(exercise: str, executions: list[Execution]) -> list[OnePersonShift]:
     """For each person with at least two correct executions, learn from them alone and
     measure the between-person shift (the measurement behind
-    ``model.ONE_PERSON_ALLOWANCE``; the model is learned without any allowance)."""
+    ``calibration.ONE_PERSON_ALLOWANCE``; the model is learned without any allowance)."""
     out = []
     for subject in sorted({e.subject for e in executions}):
         own = [e.recording for e in executions if e.correct and e.subject == subject]

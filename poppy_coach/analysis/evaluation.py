@@ -2,7 +2,7 @@
 an exercise, global and body-part scores, plus detection AUC and body-part accuracy.
 
 No recording is scored by a model that saw it. The folds are the fit's calibration folds
-(``model.calibration_folds``: one per demo up to five demos of one person, one per subject
+(``fitting.calibration_folds``: one per demo up to five demos of one person, one per subject
 when the demos name several): fold k is the model fitted without fold k's demos, its
 percent calibrated on the other folds' held-out pairs only, within the people the demos are
 of (no one-person allowance: Table I asks how well one person's executions are told
@@ -24,7 +24,9 @@ import numpy as np
 
 from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier
 from poppy_coach.analysis.features import BODY_PART_NAMES
-from poppy_coach.analysis.model import LEVELS, ExerciseModel, calibration_from, level_percents
+from poppy_coach.analysis.calibration import calibration_from, level_percents
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.analysis.scoring import LEVELS
 from poppy_coach.skeleton.recording import Recording
 
 ARMS = ("left_arm", "right_arm")

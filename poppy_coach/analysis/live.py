@@ -41,8 +41,10 @@ from poppy_coach.analysis.classifier import UNKNOWN
 from poppy_coach.analysis.features import (BODY_PART_NAMES, body_yaw, pose_features,
                                            pose_manifold, position_factors)
 from poppy_coach.analysis.frame_geometry import FrameScorer, PoseDistances
-from poppy_coach.analysis.model import (LEVELS, ExerciseModel, Scored, frame_log_likelihood,
-                                        level_factors, motion_agreement, with_global_of_parts)
+from poppy_coach.analysis.calibration import with_global_of_parts
+from poppy_coach.analysis.model import ExerciseModel
+from poppy_coach.analysis.scoring import (LEVELS, Scored, frame_log_likelihood, level_factors,
+                                          motion_agreement)
 from poppy_coach.analysis.online_dtw import OnlineDTW
 from poppy_coach.analysis.rest_posture import REST_FRAMES, rest_offset
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
@@ -99,7 +101,7 @@ class RepetitionEnded(LiveEvent):
     segments: list[dict]
     error: dict | None
     occluded: dict[str, float] = field(default_factory=dict)  # share of frames per body part
-    recognised: bool = True  # False: another movement than the exercise (model.Scored)
+    recognised: bool = True  # False: another movement than the exercise (scoring.Scored)
 
 
 @dataclass(frozen=True)
@@ -179,7 +181,7 @@ class LiveAssessor:
                                                for lv in LEVELS})
         self._segment_scorer = FrameScorer(model.gmm,
                                            {"global": level_factors("global", positions_only)})
-        # model.frame_log_likelihood may take the joint log p(t, pose) or subtract a term of
+        # scoring.frame_log_likelihood may take the joint log p(t, pose) or subtract a term of
         # t alone (log p(t), for log p(pose | t)): the difference to the fast scorer's joint
         # density, at each ideal step and level, is added to every frame scored at that step
         # (tests check the sum against frame_log_likelihood away from the ideal poses).

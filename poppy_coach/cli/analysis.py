@@ -116,7 +116,8 @@ def _learn(args: argparse.Namespace) -> int:
 
 
 def _learn_with(args: argparse.Namespace, progress: Progress) -> int:
-    from poppy_coach.analysis.model import DEFAULT_COMPONENTS, LEVELS, ExerciseModel
+    from poppy_coach.analysis.model import DEFAULT_COMPONENTS, ExerciseModel
+    from poppy_coach.analysis.scoring import LEVELS
     from poppy_coach.recordings import read_recording
 
     def read(path: Path):
