@@ -11,8 +11,8 @@ from poppy_coach.analysis.assessment import assess
 from poppy_coach.analysis.features import body_part_factors, pose_manifold, time_pose_manifold
 from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer, PoseDistances, WindowMean
 from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, RepetitionStarted,
-                                       SegmentBoundary, SegmentScored, compare_with_offline,
-                                       stream_recording)
+                                       SegmentBoundary, SegmentScored)
+from poppy_coach.analysis.live_agreement import compare_with_offline, stream_recording
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.errors import ModelError
 from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR

@@ -27,7 +27,8 @@ from scipy.ndimage import uniform_filter1d
 from scipy.stats import spearmanr
 
 from poppy_coach.analysis.features import pose_manifold, recording_features
-from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded, stream_recording
+from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
+from poppy_coach.analysis.live_agreement import stream_recording
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.repetitions import split_cycles
 from poppy_coach.skeleton.recording import Recording

@@ -36,7 +36,7 @@ import numpy as np
 
 from poppy_coach.analysis import dtw
 from poppy_coach.analysis.advice import default_advice
-from poppy_coach.analysis.assessment import Assessment, assess, recognise_error, segment_scores
+from poppy_coach.analysis.assessment import recognise_error, segment_scores
 from poppy_coach.analysis.classifier import UNKNOWN
 from poppy_coach.analysis.features import (BODY_PART_NAMES, body_yaw, pose_features,
                                            pose_manifold, position_factors)
@@ -50,7 +50,6 @@ from poppy_coach.analysis.rest_posture import REST_FRAMES, rest_offset
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
 from poppy_coach.skeleton.joints import BODY_PARTS, N_JOINTS, Joint, Tracking
-from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
 
@@ -534,47 +533,3 @@ class LiveAssessor:
             return None
         return {"label": report.label, "body_part": report.body_part,
                 "confidence": report.confidence, "advice": report.advice or ""}
-
-
-# -- agreement with the offline assessment --------------------------------------------------------
-
-@dataclass(frozen=True)
-class Agreement:
-    """One recording assessed offline (``assess``) and streamed through a LiveAssessor."""
-
-    offline: Assessment
-    events: list[LiveEvent]
-
-    @property
-    def repetitions(self) -> list[RepetitionEnded]:
-        return [e for e in self.events if isinstance(e, RepetitionEnded)]
-
-    @property
-    def offline_error(self) -> tuple[str, str] | None:
-        error = self.offline.error
-        return None if error is None or error.label == UNKNOWN else (error.label,
-                                                                     error.body_part)
-
-    @property
-    def live_error(self) -> tuple[str, str] | None:
-        """The error of the (first) repetition found; None without one."""
-        reps = self.repetitions
-        error = reps[0].error if reps else None
-        return None if error is None else (error["label"], error["body_part"])
-
-
-def stream_recording(assessor: LiveAssessor, recording: Recording) -> list[LiveEvent]:
-    """Every frame of ``recording`` pushed through ``assessor``, then ``finish``: the events."""
-    events: list[LiveEvent] = []
-    for i in range(recording.n_frames):
-        events += assessor.push(float(recording.timestamps[i]), recording.positions[i],
-                                recording.orientations[i], recording.tracking[i])
-    return events + assessor.finish()
-
-
-def compare_with_offline(model: ExerciseModel, recording: Recording,
-                         positions_only: bool = False) -> Agreement:
-    """Assess ``recording`` offline and live (frame by frame, then ``finish``), same model."""
-    return Agreement(assess(model, recording),
-                     stream_recording(LiveAssessor(model, positions_only=positions_only),
-                                      recording))

@@ -109,7 +109,7 @@ def _live_agreement(args: argparse.Namespace) -> int:
 
     import numpy as np
 
-    from poppy_coach.analysis.live import compare_with_offline
+    from poppy_coach.analysis.live_agreement import compare_with_offline
     from poppy_coach.recordings import read_recording
     from poppy_coach.session.models import model_path
     from poppy_coach.skeleton.orientation import derive_orientations
