@@ -6,8 +6,9 @@ microseconds each, mostly numpy call overhead, and the live assessor needs, per 
 band of DTW distances, a Karcher mean of the motion-value window and four GMM scores (global
 and three body parts) within a millisecond. Here everything that depends only on the fixed
 bases (GMM means, ideal poses) is precomputed once: each base quaternion's conjugate as a
-4x4 left-multiplication matrix, so that Log of one frame at N bases is one einsum, and the
-precision factors of each factor subset. Same formulas as manifold.py and gmm.py (atan2
+4x4 left-multiplication matrix, so that Log of one frame at N bases is one einsum; the
+precision factors of each factor subset are the GMM's own (``RiemannianGMM.marginal``, computed
+once per subset). Same formulas as manifold.py and gmm.py (atan2
 log, q ~ -q), checked against them in tests/test_live.py.
 """
 
@@ -19,9 +20,6 @@ import numpy as np
 
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
-
-_LOG_2PI = np.log(2 * np.pi)
-
 
 # Quaternion products as matrices: a * b = L(a) b = R(b) a, with L(a)[i, k] = SIGN_L[i, k] *
 # a[INDEX[i, k]] and R(b)[i, k] = SIGN_R[i, k] * b[INDEX[i, k]].
@@ -224,27 +222,17 @@ class FrameScorer:
     """log p(x) of one point under a fitted RiemannianGMM, for several factor subsets at once.
 
     ``subsets`` maps a name to factor indices (None: all factors). One Log of x at the K
-    means serves every subset (a subset's tangent coordinates are a sub-vector), and each
-    subset's precision factor is the one ``RiemannianGMM`` uses for its marginal.
+    means serves every subset (a subset's tangent coordinates are a sub-vector); each
+    subset's precision factors and log normalisers are the GMM's own (``RiemannianGMM.marginal``).
     """
 
     def __init__(self, gmm: RiemannianGMM, subsets: dict[str, Sequence[int] | None]):
-        manifold = gmm.manifold_
-        self._log = BaseLog(manifold, gmm.means_)
-        self._log_weights = np.log(gmm.weights_)
+        self._log = BaseLog(gmm.manifold_, gmm.means_)
         self._parts = []
         for name, factors in subsets.items():
-            key = tuple(range(manifold.n_factors)) if factors is None else tuple(factors)
-            _, _, tan = manifold.sub_manifold(key)
-            cov = gmm.covariances_[:, tan[:, None], tan[None, :]]
-            chol = np.linalg.cholesky(cov)
-            eye = np.eye(len(tan))
-            prec = np.stack([np.linalg.solve(c, eye).T for c in chol])  # U with U U^T = S^-1
-            prec = np.triu(prec)
-            const = (-0.5 * len(tan) * _LOG_2PI
-                     + np.log(np.diagonal(prec, axis1=1, axis2=2)).sum(-1)
-                     + self._log_weights)
-            self._parts.append((name, tan, prec, const))
+            marginal = gmm.marginal(factors)
+            self._parts.append((name, marginal.tangent, marginal.precision_factors,
+                                marginal.log_normalisers))
         # Log at the means: conj(mu_k) * x = x @ L(conj mu_k), one fixed matrix per k,
         # stacked (K, 4J, 4J) so that all K products are one matmul call.
         left = _BlockProduct(len(self._log.layout.q_amb), "left")

@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Sequence
 from contextlib import AbstractContextManager
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.linalg import solve_triangular
@@ -63,6 +64,19 @@ def _log_gaussian(tangents: np.ndarray, prec_chol: np.ndarray) -> np.ndarray:
     maha = np.einsum("knd,knd->kn", z, z)
     log_det_prec = np.log(np.diagonal(prec_chol, axis1=-2, axis2=-1)).sum(-1)  # (K,)
     return (-0.5 * (d * _LOG_2PI + maha) + log_det_prec[:, None]).T
+
+
+@dataclass(frozen=True)
+class Marginal:
+    """A fitted GMM's marginal over a subset of its manifold's factors: each component's
+    Gaussian restricted to the factors' tangent coordinates (the covariance sub-block)."""
+
+    manifold: ProductManifold  # the product of the chosen factors, in the order given
+    ambient: np.ndarray  # their columns in the full manifold's ambient vectors
+    tangent: np.ndarray  # their columns in the full manifold's tangent vectors
+    means: np.ndarray  # (K, len(ambient)) the component means' coordinates
+    precision_factors: np.ndarray  # (K, d, d) upper U with U U^T = Sigma_sub^-1
+    log_normalisers: np.ndarray  # (K,) log w_k - d/2 log 2 pi + log det U_k
 
 
 def n_parameters(n_components: int, tangent_dim: int) -> int:
@@ -145,7 +159,7 @@ class RiemannianGMM:
         self.n_iter_ = fit["n_iter"]
         self.converged_ = fit["converged"]
         self.bic_ = float(bic)
-        self._marginals: dict[tuple[int, ...], tuple] = {}
+        self._marginals: dict[tuple[int, ...], Marginal] = {}
         return self
 
     def _initial_labels(self, X: np.ndarray, manifold: ProductManifold, k: int) -> np.ndarray:
@@ -261,18 +275,24 @@ class RiemannianGMM:
 
     # -- scoring -----------------------------------------------------------------------------
 
-    def _marginal(self, factors: Sequence[int] | None):
-        """(sub-manifold, ambient index, means, precision factors) for a factor subset."""
+    def marginal(self, factors: Sequence[int] | None = None) -> Marginal:
+        """The marginal over ``factors`` (None: all of them), computed once per subset."""
         key = (tuple(range(self.manifold_.n_factors)) if factors is None
                else tuple(int(f) for f in factors))
         if key not in self._marginals:
             sub, amb, tan = self.manifold_.sub_manifold(key)
-            cov = self.covariances_[:, tan[:, None], tan[None, :]]
-            self._marginals[key] = (sub, amb, self.means_[:, amb], _precision_cholesky(cov))
+            prec_chol = _precision_cholesky(self.covariances_[:, tan[:, None], tan[None, :]])
+            log_norm = (-0.5 * len(tan) * _LOG_2PI
+                        + np.log(np.diagonal(prec_chol, axis1=1, axis2=2)).sum(-1)
+                        + np.log(self.weights_))
+            self._marginals[key] = Marginal(sub, amb, tan, self.means_[:, amb], prec_chol,
+                                            log_norm)
         return self._marginals[key]
 
     def _weighted_log_prob(self, X: np.ndarray, factors: Sequence[int] | None) -> np.ndarray:
-        sub, amb, means, prec_chol = self._marginal(factors)
+        marginal = self.marginal(factors)
+        sub, amb, means, prec_chol = (marginal.manifold, marginal.ambient, marginal.means,
+                                      marginal.precision_factors)
         X = np.asarray(X, dtype=float)
         if X.shape[-1] == self.manifold_.ambient_dim:
             X = X[..., amb]
