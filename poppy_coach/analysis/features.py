@@ -77,13 +77,6 @@ def spine_length(positions: np.ndarray) -> np.ndarray:
     return np.linalg.norm(p[..., Joint.SpineShoulder, :] - p[..., Joint.SpineMid, :], axis=-1)
 
 
-def sign_align(quaternions: np.ndarray, reference: np.ndarray) -> np.ndarray:
-    """Flip each quaternion (..., 4) into the hemisphere of ``reference`` (broadcastable)."""
-    q = np.asarray(quaternions, dtype=float)
-    dot = np.sum(q * reference, axis=-1, keepdims=True)
-    return np.where(dot < 0, -q, q)
-
-
 def body_yaw(positions: np.ndarray) -> float:
     """Angle (radians) of the rotation about the sensor's vertical (y) axis that brings the
     hip line (HipLeft -> HipRight) onto the sensor's x axis, i.e. the person facing the
@@ -99,13 +92,10 @@ def face_sensor(positions: np.ndarray, orientations: np.ndarray, yaw: float
     """Positions (..., 3) and quaternions (..., 4) turned by ``yaw`` about the vertical."""
     c, s = np.cos(yaw), np.sin(yaw)
     rotation = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
-    # turn * q for the turn (cos h, 0, sin h, 0): its left-multiplication matrix written out
-    # (as manifold.qmul builds it, signed zeros included, so the result is the same to the
-    # bit), because building it generically costs the live path ~40 us per frame.
-    ch, sh = np.cos(yaw / 2), np.sin(yaw / 2)
-    turn = np.array([[ch, -0.0, -sh, -0.0], [0.0, ch, -0.0, sh], [sh, 0.0, ch, -0.0],
-                     [0.0, -sh, 0.0, ch]])
-    return positions @ rotation.T, np.einsum("...ij,...j->...i", turn, orientations)
+    # turn * q by qmul, the same to the bit as the product matrix once written out here for
+    # speed: qmul builds it by one gather now (~6 us a frame, not the ~40 of np.stack).
+    turn = np.array([np.cos(yaw / 2), 0.0, np.sin(yaw / 2), 0.0])
+    return positions @ rotation.T, quaternion.qmul(turn, orientations)
 
 
 def pose_features(positions: np.ndarray, orientations: np.ndarray,
@@ -136,11 +126,11 @@ def pose_features(positions: np.ndarray, orientations: np.ndarray,
     rel, quat = face_sensor(canonical_positions(p), quat, yaw)
     if reference is None:
         # First frame in the w >= 0 hemisphere, then each frame near the previous one.
-        quat = np.concatenate([sign_align(quat[:1], _IDENTITY), quat[1:]])
+        quat = np.concatenate([quaternion.sign_align(quat[:1], _IDENTITY), quat[1:]])
         quat = quaternion.make_sign_continuous(quat)
     else:
         ref = np.asarray(reference, dtype=float).reshape(N_FEATURE_JOINTS, JOINT_DIM)[:, :4]
-        quat = sign_align(quat, ref)
+        quat = quaternion.sign_align(quat, ref)
     out = np.concatenate([quat, rel], axis=-1).reshape(len(p), POSE_DIM)
     return out[0] if single else out
 

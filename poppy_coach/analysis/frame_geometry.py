@@ -20,13 +20,18 @@ import numpy as np
 
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
+from poppy_coach.skeleton.quaternion import left_matrix, qconj, qmul
 
 # Quaternion products as matrices: a * b = L(a) b = R(b) a, with L(a)[i, k] = SIGN_L[i, k] *
-# a[INDEX[i, k]] and R(b)[i, k] = SIGN_R[i, k] * b[INDEX[i, k]].
-_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
-_SIGN_L = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=float)
-_SIGN_R = np.array([[1, -1, -1, -1], [1, 1, 1, -1], [1, -1, 1, 1], [1, 1, -1, 1]], dtype=float)
-_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+# a[INDEX[i, k]] and R(b)[i, k] = SIGN_R[i, k] * b[INDEX[i, k]], read off the quaternion
+# module's product (R(b)'s column k is e_k * b). _BlockProduct needs them as patterns: it fills
+# one block-diagonal matrix for all joints in place, so that a frame's products are one BLAS
+# call instead of a qmul per joint batch.
+_E = np.eye(4)
+_INDEX = np.abs(left_matrix(_E)).argmax(axis=0)  # a[INDEX[i, k]] is the only term of L(a)[i, k]
+_SIGN_L = left_matrix(np.ones(4))
+_SIGN_R = qmul(_E, np.ones(4)).T
+_CONJ = qconj(np.ones(4))
 
 
 class _BlockProduct:

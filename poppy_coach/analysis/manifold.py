@@ -27,7 +27,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from poppy_coach.skeleton.quaternion import left_matrix, qconj, qmul
+from poppy_coach.skeleton.quaternion import left_matrix, qconj, qmul, sign_align
 
 _SPHERE3_CODE = -3  # signature code of an S^3 factor (Euclidean factors use their dim)
 
@@ -374,9 +374,8 @@ class ProductManifold:
         ref = points[np.argmax(weights, axis=-1)]  # (K, ambient)
         aligned = np.broadcast_to(points, weights.shape + (self.ambient_dim,)).copy()
         if self._s3_amb.size:
-            q = aligned[..., self._s3_amb]  # (K, N, J, 4)
-            dots = np.sum(q * ref[:, None, ...][..., self._s3_amb], axis=-1)
-            aligned[..., self._s3_amb] = q * np.where(dots < 0, -1.0, 1.0)[..., None]
+            aligned[..., self._s3_amb] = sign_align(aligned[..., self._s3_amb],  # (K, N, J, 4)
+                                                    ref[:, None, ...][..., self._s3_amb])
         mean = np.einsum("kn,kna->ka", weights, aligned) / weights.sum(-1, keepdims=True)
         # A quaternion mean can only vanish for an antipodally balanced set; fall back to ref.
         if self._s3_amb.size:

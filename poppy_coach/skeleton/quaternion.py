@@ -1,5 +1,5 @@
 """Quaternions, (w, x, y, z) order, vectorised over leading axes: the project's one module
-for their products and their signs.
+for their products and their signs (into a reference's hemisphere, or continuous in time).
 
 Conversions go through scipy's Rotation (scalar-first), imported by the conversions only
 (they serve position-only sources; scipy.spatial costs half a second to import). The
@@ -55,6 +55,13 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
     flat = m.reshape(-1, 3, 3)
     q = Rotation.from_matrix(flat).as_quat(scalar_first=True, canonical=True)
     return q.reshape(m.shape[:-2] + (4,))
+
+
+def sign_align(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Flip each quaternion (..., 4) into the hemisphere of ``reference`` (broadcastable)."""
+    q = np.asarray(q, dtype=float)
+    dot = np.sum(q * reference, axis=-1, keepdims=True)
+    return np.where(dot < 0, -q, q)
 
 
 def make_sign_continuous(q: np.ndarray, axis: int = 0) -> np.ndarray:
