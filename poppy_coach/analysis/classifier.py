@@ -1,9 +1,9 @@
 """Error classifier: which known error (and body part) a deviation from the ideal movement is.
 
 Each recording is summarised by its mean tangent-space deviation from the ideal movement
-(the poses, aligned in time, projected on the tangent space at the ideal pose of their time
-step: ``ExerciseModel.deviation_features``). A linear SVM (scikit-learn ``LinearSVC``)
-separates the known labels, "correct" included (the expert demonstrations, scored
+in each phase of it (the poses, aligned in time, projected on the tangent space at the ideal
+pose of their time step: ``deviation.phase_deviations``). A linear SVM (scikit-learn
+``LinearSVC``) separates the known labels, "correct" included (the expert demonstrations, scored
 leave-one-out, so their deviations look like an unseen correct execution's). Labels are
 "E1:left_arm" style: error and body part.
 
