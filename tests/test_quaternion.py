@@ -45,3 +45,12 @@ def test_product_with_the_conjugate_is_the_identity_and_matches_the_rotation_mat
     a, b = q[:-1], q[1:]
     np.testing.assert_allclose(quaternion.to_matrix(quaternion.qmul(a, b)),
                                quaternion.to_matrix(a) @ quaternion.to_matrix(b), atol=1e-12)
+
+
+def test_sign_align_puts_each_real_orientation_in_the_hemisphere_of_its_reference():
+    q = read_recording(KERAAL_COPIES / "G3-CTK-C-0.txt.gz").orientations[:50, :11]
+    reference = q[0]
+    flipped = -q
+    out = quaternion.sign_align(flipped, reference)
+    assert (np.sum(out * reference, axis=-1) >= 0).all()
+    np.testing.assert_array_equal(np.abs(out), np.abs(q))  # signs only
