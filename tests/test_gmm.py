@@ -7,7 +7,7 @@ import pytest
 from scipy.stats import multivariate_normal, norm
 from sklearn.mixture import GaussianMixture
 
-from poppy_coach.analysis.gmm import RiemannianGMM, n_parameters
+from poppy_coach.analysis.gmm import RiemannianGMM, _precision_cholesky, n_parameters
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
 from poppy_coach.errors import ModelError
 from poppy_coach.paths import SHARED_DATA_DIR
@@ -230,3 +230,15 @@ def test_degenerate_data_without_regularisation_is_a_clear_error():
         RiemannianGMM(n_components=1).fit(zero, SMALL)
     with pytest.raises(ValueError, match="NaN"):
         RiemannianGMM(n_components=1).fit(np.full((5, 8), np.nan), SMALL)
+
+
+def test_precision_factors_are_upper_and_invert_the_covariances():
+    a = np.random.default_rng(3).normal(size=(3, 8, 40))
+    cov = a @ np.swapaxes(a, 1, 2) / 40 + 1e-4 * np.eye(8)
+    u = _precision_cholesky(cov)
+    assert np.all(np.tril(u, -1) == 0)
+    np.testing.assert_allclose(u @ np.swapaxes(u, 1, 2) @ cov,
+                               np.broadcast_to(np.eye(8), cov.shape),
+                               atol=1e-9)
+    with pytest.raises(np.linalg.LinAlgError):
+        _precision_cholesky(-cov)

@@ -1,8 +1,12 @@
 """Start-up budget: what assessing and the service's start-up import, checked on
 ``sys.modules`` in a fresh interpreter (never by timing). matplotlib is the report's,
 scikit-learn and scipy.optimize are learning's; scipy.signal, scipy.spatial and scipy.stats
-serve offline analyses; poppy_torso (with ikpy and sympy) is not needed to drive the robot."""
+serve offline analyses, and scoring needs no scipy at all (analysis.logdomain, gmm's
+triangular inverse); poppy_torso (with ikpy and sympy) is not needed to drive the robot.
+``poppy-coach assess`` imports neither the link nor the robot, nor the other commands."""
 
+import argparse
+import importlib
 import json
 import subprocess
 import sys
@@ -10,12 +14,15 @@ from pathlib import Path
 
 import pytest
 
+from poppy_coach.cli import AREA_OF
 from poppy_coach.paths import MODELS_DIR
 
 KERAAL_COPY = Path(__file__).parent / "data" / "keraal" / "G3-CTK-C-0.txt.gz"
-NOT_ON_THE_ASSESS_PATH = ("matplotlib", "sklearn", "scipy.optimize", "scipy.signal",
-                          "scipy.spatial", "scipy.stats")
-NOT_IN_THE_SERVICE = NOT_ON_THE_ASSESS_PATH + ("poppy_torso", "ikpy", "sympy")
+NOT_IN_THE_SERVICE = ("matplotlib", "sklearn", "scipy", "poppy_torso", "ikpy", "sympy")
+OTHER_COMMANDS = tuple(f"poppy_coach.cli.{area}" for area in set(AREA_OF.values())
+                       if area != "analysis")
+NOT_ON_THE_ASSESS_PATH = NOT_IN_THE_SERVICE + ("zenoh", "pypot", "poppy_coach.link",
+                                               "poppy_coach.robot") + OTHER_COMMANDS
 
 
 def modules_after(code: str) -> set[str]:
@@ -63,3 +70,12 @@ def test_learning_does_import_scikit_learn():
                             "import numpy as np\n"
                             "_fit_svm(np.eye(4), np.array([0, 0, 1, 1]), 2)")
     assert "sklearn" in modules
+
+
+def test_each_command_is_registered_by_the_area_that_the_cli_imports_for_it():
+    registered = {}
+    for area in dict.fromkeys(AREA_OF.values()):
+        commands = argparse.ArgumentParser().add_subparsers()
+        importlib.import_module(f"poppy_coach.cli.{area}").register(commands)
+        registered.update(dict.fromkeys(commands.choices, area))
+    assert registered == AREA_OF

@@ -23,7 +23,8 @@ import logging
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.special import log_softmax
+
+from poppy_coach.analysis.logdomain import log_softmax
 
 CORRECT = "correct"
 UNKNOWN = "unknown"

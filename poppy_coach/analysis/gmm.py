@@ -15,10 +15,9 @@ from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import solve_triangular
-from scipy.special import logsumexp
 from threadpoolctl import ThreadpoolController
 
+from poppy_coach.analysis.logdomain import logsumexp
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold
 from poppy_coach.errors import ModelError
 
@@ -42,19 +41,28 @@ def single_thread_blas() -> AbstractContextManager:
     return _threadpools.limit(limits=1, user_api="blas")
 
 
+def _inverse_lower(chol: np.ndarray) -> np.ndarray:
+    """Inverses of (K, d, d) lower-triangular factors by forward substitution, the K at once:
+    row i of L^-1 from the rows above it. What a triangular solve does (scipy's is no more
+    exact, and importing scipy.linalg costs scoring 0.2 s); exact zeros above the diagonal."""
+    inverse = np.zeros_like(chol)
+    for i in range(chol.shape[-1]):
+        row = -(chol[:, i:i + 1, :i] @ inverse[:, :i, :])[:, 0, :]
+        row[:, i] += 1.0
+        inverse[:, i, :] = row / chol[:, i, i, None]
+    return inverse
+
+
 def _precision_cholesky(covariances: np.ndarray) -> np.ndarray:
     """(K, d, d) covariances -> (K, d, d) upper factors U with U U^T = Sigma^-1.
 
     Raises numpy.linalg.LinAlgError when a covariance is not positive definite.
     """
-    # Single-threaded here too (the marginals of scoring, loading a model): scipy has its
-    # own OpenBLAS, whose threads made each small solve take 2-8 ms instead of 0.1 ms on a
-    # loaded 2-core machine, most of all on the first fit of a process (the pool starting).
+    # Single-threaded here too (the marginals of scoring, loading a model): OpenBLAS
+    # threads made each small factorisation take 2-8 ms instead of 0.1 ms on a loaded
+    # 2-core machine, most of all on the first fit of a process (the pool starting).
     with single_thread_blas():
-        chol = np.linalg.cholesky(covariances)
-        eye = np.eye(covariances.shape[-1])
-        # One triangular solve per component (K <= tens): exact and cheap next to the E step.
-        return np.stack([solve_triangular(c, eye, lower=True).T for c in chol])
+        return np.swapaxes(_inverse_lower(np.linalg.cholesky(covariances)), 1, 2)
 
 
 def _log_gaussian(tangents: np.ndarray, prec_chol: np.ndarray) -> np.ndarray:
