@@ -75,11 +75,12 @@ def test_a_move_that_cannot_be_saved_gives_no_name(robot, tmp_path):  # noqa: F8
 def test_a_demonstration_that_does_not_end_is_stopped_after_its_timeout(robot):  # noqa: F811
     """Whatever holds a demonstration up (here a motion paused by mistake), the coach hears
     that it is done within its timeout, and the motion is stopped."""
-    coach_robot = CoachRobot(robot, speed=8.0)
+    # Fast, and fast approaches: the test waits for the whole timeout (5 s, not 21 s).
+    coach_robot = CoachRobot(robot, speed=16.0, approach_speed=2000.0)
     coach_robot.demo_margin = 0.5
     exercise = load_exercise("CTK")
     timeout = coach_robot.demonstration_timeout(exercise)
-    assert exercise.duration() / 8.0 * 1.5 < timeout < exercise.duration() / 8.0 * 1.5 + 60
+    assert exercise.duration() / 16.0 * 1.5 < timeout < exercise.duration() / 16.0 * 1.5 + 60
     done = threading.Event()
     coach_robot.demonstrate("CTK", lambda c: None, done.set)
     time.sleep(0.2)

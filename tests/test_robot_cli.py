@@ -41,7 +41,13 @@ def test_play_refuses_bad_input(motions, capsys):
 
 @pytest.mark.skipif(not KERAAL_POPPY.exists(), reason=f"KERAAL robot data absent ({KERAAL_POPPY})")
 @pytest.mark.slow
-def test_import_keraal_then_play_an_exercise(tmp_path, capsys):
+def test_import_keraal_then_play_an_exercise(tmp_path, capsys, monkeypatch):
+    import poppy_coach.robot as robot_api
+    real_open = robot_api.open_robot
+    # The dummy reaches each move's first posture at once: the approaches at the robot's
+    # safe 30 degrees/s took 8 of the test's 10 s and are tested in test_robot_player.
+    monkeypatch.setattr(robot_api, "open_robot",
+                        lambda *a, **k: real_open(*a, **{**k, "approach_speed": 2000.0}))
     assert main(["import-keraal", str(KERAAL_POPPY), "--motions-dir", str(tmp_path)]) == 0
     assert (tmp_path / "ELK.exercise.json").exists()
     capsys.readouterr()

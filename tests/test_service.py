@@ -352,7 +352,7 @@ def test_frames_faster_than_the_wall_clock_are_not_assessed(tmp_path):
         time.sleep(1.0)
         tablet.command("start")
         first = service.wait_log(r"state=watching", 60)
-        time.sleep(10.0)  # with the pace allowed, two repetitions are scored in this time
+        time.sleep(4.0)  # with the pace allowed, both repetitions are scored in this time
         tablet.command("stop")
         service.wait_log(r"state=idle reason=stopped", 10, first)
     finally:
