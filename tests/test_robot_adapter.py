@@ -12,7 +12,7 @@ from poppy_coach.session.robot_adapter import CoachRobot
 
 
 def test_demonstration_speaks_its_cues_in_order_and_reports_its_end(robot):  # noqa: F811
-    coach_robot = CoachRobot(robot, speed=8.0)
+    coach_robot = CoachRobot(robot, speed=16.0, approach_speed=2000.0)
     cues, done = [], threading.Event()
     coach_robot.demonstrate("CTK", cues.append, done.set)
     assert done.wait(30)

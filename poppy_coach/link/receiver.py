@@ -377,7 +377,8 @@ class Receiver:
     def _watch(self) -> None:
         period = min(0.1, self.settings.stall_after / 4)
         logged, logged_at = self.stats, time.monotonic()
-        while not self._closing.wait(period):
+        wait = period
+        while not self._closing.wait(wait):
             if time.monotonic() - logged_at >= self.settings.log_every:
                 now = self.stats
                 if now != logged:  # drops are never silent: a line each period they change
@@ -390,6 +391,12 @@ class Receiver:
                 self._stats.stalls += 1
                 log.warning("receiver: no frame for %.1f s while the host is alive", idle)
                 self._call(self._on_stall, idle)
+            # While frames flow, sleep until a stall could first be declared (stall_after
+            # after the last frame) or the counts are due: about once a second rather than
+            # ten times, each a chance to take the GIL from the consumer thread mid-frame.
+            # Without frames (a stall, no host) poll every ``period`` for their return.
+            wait = max(period, min(self.settings.stall_after - idle,
+                                   logged_at + self.settings.log_every - time.monotonic()))
 
     def _on_token(self, sample: zenoh.Sample) -> None:
         key = str(sample.key_expr)
