@@ -25,7 +25,7 @@ setup(
         "kinect2": ["pykinect2"],
         "azure": ["pykinect-azure"],
         "mediapipe": ["mediapipe"],
-        "dev": ["pytest>=7", "hypothesis>=6", "ruff>=0.6"],
+        "dev": ["pytest>=7", "pytest-xdist>=3.5", "hypothesis>=6", "ruff>=0.6"],
     },
     entry_points={"console_scripts": ["poppy-coach=poppy_coach.cli:main"]},
 )

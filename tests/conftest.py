@@ -7,6 +7,9 @@ Markers (registered in pytest.ini):
   ``pytest -m "not slow"`` is the quick loop while working.
 - ``hardware``: needs the real robot or button; skipped unless POPPY_COACH_HARDWARE=1.
 
+The suite runs in one xdist worker per core (pytest.ini); with ``-s``, whose figures a
+worker's output would not show, it runs in this process.
+
 Hypothesis profiles: "ci" (the default: bounded examples, derandomized, so a run on a
 fresh machine is reproducible and takes the same time) and "thorough" (many more
 examples); choose with HYPOTHESIS_PROFILE=thorough.
@@ -33,6 +36,12 @@ settings.register_profile("ci", max_examples=50, deadline=None, derandomize=True
                           print_blob=True, suppress_health_check=[HealthCheck.too_slow])
 settings.register_profile("thorough", max_examples=1000, deadline=None)
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
+
+@pytest.hookimpl(tryfirst=True)  # before xdist's own, which starts the workers
+def pytest_cmdline_main(config: pytest.Config) -> None:
+    if config.option.capture == "no" and getattr(config.option, "numprocesses", None):
+        config.option.numprocesses = 0
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
