@@ -71,3 +71,18 @@ def test_link_benchmark_runs_the_loopback_harness(capsys):
     received = int(re.search(r"frames: (\d+) received at 30 fps", out).group(1))
     assert received >= 30  # one second at 30 fps, then the host is stopped
     assert re.search(r"latency publish -> on_frame: median [\d.]+ ms, p99 [\d.]+ ms", out)
+
+
+def test_end_to_end_report_parts_the_frames_with_events_from_the_others():
+    from poppy_coach.benchmark.live import EndToEndReport
+    from poppy_coach.benchmark.loopback import LoopbackRun
+    from poppy_coach.link.receiver import ReceiverStats
+
+    latencies = np.array([0.001] * 98 + [0.010, 0.020])
+    run = LoopbackRun(30.0, latencies, latencies > 0.005, ReceiverStats(received=100),
+                      100.0, 120.0)
+    report = EndToEndReport(run, repetitions=2, rss_before_mb=100.0)
+    figures = report.to_json()
+    assert figures["event_latency_ms"]["n"] == 2 and figures["event_latency_ms"]["max"] == 20.0
+    assert figures["no_event_latency_ms"] == {"n": 98, "median": 1.0, "p99": 1.0, "max": 1.0}
+    assert "2 frames with events: median 15.00 ms" in "\n".join(report.lines())

@@ -134,8 +134,11 @@ class EndToEndReport:
                f"publish -> assessor done, every frame: "
                f"{Spread.of(run.latencies, 1e3).text('ms', 2)}"]
         if run.flagged.any():
+            # The frames that end a repetition carry its scoring (a few ms): at ~1.5 % of
+            # the frames they make the p99 above; the others are the link and a plain push.
             out.append(f"publish -> event, {int(run.flagged.sum())} frames with events: "
-                       f"{Spread.of(run.latencies[run.flagged], 1e3).text('ms', 2)}")
+                       f"{Spread.of(run.latencies[run.flagged], 1e3).text('ms', 2)}; "
+                       f"the others: {Spread.of(run.latencies[~run.flagged], 1e3).text('ms', 2)}")
         out.append(f"receiving process: RSS {self.rss_before_mb:.1f} MB before the session, "
                    f"max {run.rss_max_mb:.1f} MB")
         return out
@@ -148,6 +151,7 @@ class EndToEndReport:
                "rss_max_mb": run.rss_max_mb}
         if run.flagged.any():
             out["event_latency_ms"] = Spread.of(run.latencies[run.flagged], 1e3).to_json()
+            out["no_event_latency_ms"] = Spread.of(run.latencies[~run.flagged], 1e3).to_json()
         return out
 
 
