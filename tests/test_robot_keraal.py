@@ -158,6 +158,8 @@ def test_every_shipped_exercise_replays_on_the_dummy_without_a_warning(robot, ca
     for name in ("CTK", "ELK", "RTK"):
         for mirror in (False, True):
             with caplog.at_level("WARNING"):
-                handle = ExercisePlayer(robot).play(name, 50, mirror=mirror)
+                # Fast approaches too (to the same postures): 6 s in all, not 16.
+                handle = ExercisePlayer(robot, approach_speed=2000.0).play(name, 50,
+                                                                           mirror=mirror)
                 assert handle.wait(30) and handle.error is None
             assert not caplog.records, (name, mirror, caplog.text)
