@@ -5,11 +5,13 @@ Per frame, at a cost that does not depend on how long the stream has run:
     tracked position and orientation, so that one lost wrist does not throw the pose away;
     the frame is then left out of the scores of the levels it touches (below);
  2. pose features (``features.pose_features``, the model's feature function) with a running
-    median spine length and a running mean facing (yaw of the hip line);
+    mean facing (yaw of the hip line);
  3. the motion value of the last W frames (``repetitions.OnlineMotionValue``, the same value
     as ``segmentation.motion_values``) feeds ``repetitions.RepetitionFinder``;
- 4. during a repetition: the frame's geodesic distances to the M ideal poses (one cost row,
-    O(M)); online DTW in a band of that row (``online_dtw.OnlineDTW``);
+ 4. during a repetition: the pose with the trunk relative to the repetition's rest
+    (``rest_posture``, taken from its first frames when it starts, as offline), its
+    geodesic distances to the M ideal poses (one cost row, O(M)); online DTW in a band of
+    that row (``online_dtw.OnlineDTW``);
  5. when the aligned ideal time enters the next of the model's segments (``model.segments``,
     key frames of the ideal movement): the segment left is scored (its frames' GMM
     log-likelihoods log p(pose | t) at their aligned ideal times, computed in batches of a
@@ -37,24 +39,24 @@ import numpy as np
 from poppy_coach.analysis import dtw
 from poppy_coach.analysis.advice import default_advice
 from poppy_coach.analysis.assessment import recognise_error, segment_scores
+from poppy_coach.analysis.calibration import with_global_of_parts
 from poppy_coach.analysis.classifier import UNKNOWN
 from poppy_coach.analysis.features import (BODY_PART_NAMES, body_yaw, pose_features,
                                            pose_manifold, position_factors)
 from poppy_coach.analysis.frame_geometry import FrameScorer, PoseDistances
-from poppy_coach.analysis.calibration import with_global_of_parts
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.scoring import (LEVELS, Scored, frame_log_likelihood, level_factors,
                                           motion_agreement)
 from poppy_coach.analysis.online_dtw import OnlineDTW
-from poppy_coach.analysis.rest_posture import REST_FRAMES, rest_offset
 from poppy_coach.analysis.repetitions import OnlineMotionValue, RepetitionFinder
+from poppy_coach.analysis.rest_posture import REST_FRAMES, rest_offset
 from poppy_coach.analysis.segmentation import START_MARGIN, TRANSITIONS_AND_HOLDS
 from poppy_coach.skeleton.joints import BODY_PARTS, N_JOINTS, Joint, Tracking
 
 log = logging.getLogger(__name__)
 
 _RATE_FRAMES = 5  # frames whose timestamps give the frame rate (hence the window W)
-_BODY_FRAMES = 300  # frames kept for the running spine length and facing
+_BODY_FRAMES = 300  # frames kept for the running facing
 _SCORE_BATCH = 8  # frames scored together for the segment scores (numpy calls per batch)
 _CATCH_UP = 2  # frames aligned per push while a repetition's first frames are caught up
 _MIN_KEPT = 0.25  # a level keeps its occluded frames when fewer than this share is clean
