@@ -92,6 +92,22 @@ def test_a_model_from_experts_scores_other_subjects_offline_and_live():
     assert n == len(others) and -1 <= rho <= 1 and 0 <= p <= 1
 
 
+def test_positions_only_scores_the_same_repetitions_on_positions():
+    """As from a camera: the same cut, every repetition scored on positions (the model's
+    position calibration) offline and live, and scores that differ from the full ones."""
+    subjects = ["E_ID1", "E_ID2", "NE_ID1", "NE_ID2", "B_ID1"]
+    recordings, groups = load("Es1", subjects)
+    clinical = {s: float(i) for i, s in enumerate(subjects)}
+    full, _ = study_exercise("Es1", recordings, groups, clinical, per_expert=2)
+    positions, _ = study_exercise("Es1", recordings, groups, clinical, per_expert=2,
+                                  positions_only=True)
+    for a, b in zip(full.subjects, positions.subjects):
+        assert a.subject == b.subject and a.offline_repetitions == b.offline_repetitions
+        assert 0 <= b.offline <= 100 and 0 <= b.live <= 100 and b.live_repetitions >= 3
+        assert abs(b.live - b.offline) <= 15
+    assert any(abs(a.offline - b.offline) > 1 for a, b in zip(full.subjects, positions.subjects))
+
+
 def test_cli_unknown_exercise_or_too_few_experts_is_one_error(tmp_path):
     import subprocess
     import sys

@@ -31,6 +31,7 @@ from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
 from poppy_coach.analysis.live_agreement import stream_recording
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.repetitions import split_cycles
+from poppy_coach.skeleton.orientation import with_derived_orientations
 from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
@@ -108,8 +109,10 @@ class ExerciseResult:
 
 
 def live_scores(model: ExerciseModel, recording: Recording) -> list[float]:
-    """Global scores of the repetitions the live assessor finds in a whole recording."""
-    return [e.global_score for e in stream_recording(LiveAssessor(model), recording)
+    """Global scores of the repetitions the live assessor finds in a whole recording (on
+    positions only when its orientations are derived, as the coach does)."""
+    assessor = LiveAssessor(model, positions_only=recording.orientations_derived)
+    return [e.global_score for e in stream_recording(assessor, recording)
             if isinstance(e, RepetitionEnded)]
 
 
@@ -123,10 +126,12 @@ def middle(items: list, n: int) -> list:
 
 
 def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict[str, str],
-                   clinical: dict[str, float], per_expert: int = 3
-                   ) -> tuple[ExerciseResult, ExerciseModel]:
+                   clinical: dict[str, float], per_expert: int = 3,
+                   positions_only: bool = False) -> tuple[ExerciseResult, ExerciseModel]:
     """One exercise: ``recordings`` and ``groups`` by subject, ``clinical`` TS by subject;
-    the model learns from ``per_expert`` middle repetitions of each expert."""
+    the model learns from ``per_expert`` middle repetitions of each expert. With
+    ``positions_only``, the other subjects are scored on their joint positions only (their
+    orientations derived, as from a camera), cut into the same repetitions."""
     experts = [s for s in recordings if groups[s] == EXPERT]
     if len(experts) < 2:
         raise ValueError(f"{exercise}: {len(experts)} Expert recordings, at least 2 needed")
@@ -143,6 +148,9 @@ def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict
         if groups[subject] == EXPERT:
             continue
         reps = split_repetitions(recording, signal)
+        if positions_only:
+            reps = [with_derived_orientations(r) for r in reps]
+            recording = with_derived_orientations(recording)
         offline = [model.percent(model.score(r)[1])["global"] for r in reps]
         live = live_scores(model, recording)
         result.subjects.append(SubjectResult(

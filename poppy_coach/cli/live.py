@@ -28,6 +28,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--exercise", action="append", help="only these (Es1, Es2, Es3; repeatable)")
     p.add_argument("--per-expert", type=positive_int, default=3,
                    help="middle repetitions of each expert to learn from (default: %(default)s)")
+    p.add_argument("--positions-only", action="store_true",
+                   help="score the other subjects on their joint positions only (orientations "
+                        "derived, as from a camera)")
     p.add_argument("--json", type=Path, help="also write every subject's scores here")
     p.set_defaults(run=_kimore_study)
 
@@ -71,7 +74,8 @@ def _kimore_study(args: argparse.Namespace) -> int:
         if n_experts < 2:
             raise InputError(args.data / "index.csv", f"exercise {exercise}: {n_experts} "
                                                       f"readable Expert recordings, 2 needed")
-        result, _ = study_exercise(exercise, recordings, groups, clinical, args.per_expert)
+        result, _ = study_exercise(exercise, recordings, groups, clinical, args.per_expert,
+                                   args.positions_only)
         off, live = result.spearman("offline"), result.spearman("live")
         print(f"{exercise:8s} {n_experts:7d} {len(result.subjects):8d}  "
               f"{off[0]:+.2f} (p={off[1]:.2f})   {live[0]:+.2f} (p={live[1]:.2f})")
@@ -105,14 +109,12 @@ def _kimore_summary(subjects: list) -> str:
 
 
 def _live_agreement(args: argparse.Namespace) -> int:
-    import dataclasses
-
     import numpy as np
 
     from poppy_coach.analysis.live_agreement import compare_with_offline
     from poppy_coach.recordings import read_recording
     from poppy_coach.session.models import model_path
-    from poppy_coach.skeleton.orientation import derive_orientations
+    from poppy_coach.skeleton.orientation import with_derived_orientations
 
     rows = read_csv(args.index, ("file", "exercise"))
     models = {}  # exercise -> ExerciseModel, loaded when first needed
@@ -125,8 +127,7 @@ def _live_agreement(args: argparse.Namespace) -> int:
             models[exercise] = load_model(model_path(exercise, args.models_dir), exercise)
         recording = read_recording(args.index.parent / row["file"])
         if args.positions_only:
-            recording = dataclasses.replace(recording, orientations_derived=True,
-                                            orientations=derive_orientations(recording.positions))
+            recording = with_derived_orientations(recording)
         agreement = compare_with_offline(models[exercise], recording, args.positions_only)
         reps = agreement.repetitions
         live = reps[0].global_score if reps else float("nan")

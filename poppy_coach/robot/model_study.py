@@ -14,7 +14,6 @@ orientations derived the same way, which the model scores on the joint positions
 
 from __future__ import annotations
 
-import dataclasses
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,7 +26,7 @@ from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.paths import MOTIONS_DIR
 from poppy_coach.robot.exercise import load_exercise
 from poppy_coach.robot.move_skeleton import demonstrations
-from poppy_coach.skeleton.orientation import derive_orientations
+from poppy_coach.skeleton.orientation import with_derived_orientations
 from poppy_coach.skeleton.recording import Recording
 
 ROBOT_DEMOS = 5
@@ -42,12 +41,6 @@ class StudyLine:
     model: str  # what the model was learned from
     result: ExerciseResult
     learn_seconds: float
-
-
-def with_derived_orientations(recording: Recording) -> Recording:
-    """The recording with its orientations derived from its positions (and marked so)."""
-    return dataclasses.replace(recording, orientations=derive_orientations(recording.positions),
-                               orientations_derived=True)
 
 
 def score_recordings(model: ExerciseModel, recordings: list[Labelled]) -> ExerciseResult:

@@ -10,10 +10,13 @@ whose bone axes match Kinect's.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
 from poppy_coach.skeleton import quaternion
 from poppy_coach.skeleton.joints import END_JOINTS, PARENT, Joint, N_JOINTS
+from poppy_coach.skeleton.recording import Recording
 
 # Parents before children, so that each joint's frame is built on its parent's.
 _ORDER: tuple[Joint, ...] = (
@@ -95,3 +98,10 @@ def bone_axis_error_degrees(positions: np.ndarray, orientations: np.ndarray) -> 
     err = np.degrees(np.arccos(cos))
     err[absent] = np.nan
     return err
+
+
+def with_derived_orientations(recording: Recording) -> Recording:
+    """The recording with its orientations derived from its positions, and marked so: what
+    a camera-only source (no orientations) would give; it is then scored on positions."""
+    return dataclasses.replace(recording, orientations=derive_orientations(recording.positions),
+                               orientations_derived=True)
