@@ -13,8 +13,8 @@ still moves away from its rest and still scores low.
 
 Only the trunk and the shoulders: an arm's resting place (hands on the lap, here or
 there) does not say where the arm goes when it is raised straight, so taking the arms'
-rest out too moved every later pose by the rest's own variation (KERAAL ELK, one person: detection AUC 0.96
--> 0.59, docs/analysis.md).
+rest out too moved every later pose by the rest's own variation (KERAAL ELK, one person:
+detection AUC 0.96 -> 0.59, docs/analysis.md).
 """
 
 from __future__ import annotations
