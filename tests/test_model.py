@@ -188,6 +188,19 @@ def test_body_part_at_fault_has_the_lowest_arm_score_in_most_cases(evaluated):
     assert hits > cases / 2, (evaluated.exercise, hits, cases)
 
 
+def test_positions_only_evaluation_scores_every_recording_on_positions(small):
+    """``evaluate --positions-only``: the demos calibrated on their position scores and the
+    erroneous recordings scored on positions (derived orientations), the two apart."""
+    (_, _), correct, errors = small
+    named = [(f"C-{i}", r) for i, r in enumerate(correct)]
+    faulty = [(f"E-{i}", r, e, p) for i, (r, e, p) in enumerate(errors)]
+    full = evaluate_exercise("CTK", named, faulty, n_components=4)
+    positions = evaluate_exercise("CTK", named, faulty, positions_only=True, n_components=4)
+    assert positions.auc >= 0.9, [r.global_score for r in positions.rows]
+    assert all(abs(a.global_score - b.global_score) > 0.1
+               for a, b in zip(full.erroneous, positions.erroneous))
+
+
 def test_steps_not_reached_score_zero(small):
     (model, _), _, _ = small
     cal = model.calibration

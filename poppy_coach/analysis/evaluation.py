@@ -27,6 +27,7 @@ from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.calibration import calibration_from, level_percents
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.scoring import LEVELS
+from poppy_coach.skeleton.orientation import with_derived_orientations
 from poppy_coach.skeleton.recording import Recording
 
 ARMS = ("left_arm", "right_arm")
@@ -119,14 +120,17 @@ def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
 
 
 def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
-                      errors: list[tuple[str, Recording, str, str]], **hyper) -> ExerciseResult:
+                      errors: list[tuple[str, Recording, str, str]], positions_only: bool = False,
+                      **hyper) -> ExerciseResult:
     """Table I rows of one exercise. ``correct``: (name, recording); ``errors``: (name,
     recording, error code, body part). ``hyper``: ExerciseModel.fit_report's.
 
     Fold k is the model fitted without correct demo k, calibrated on the other demos'
     held-out (frame, ideal step) pairs. Demo k is scored by fold k; an erroneous recording
     by every fold (the mean is reported), so that correct and erroneous recordings meet the
-    same models.
+    same models. ``positions_only``: every recording scored on its joint positions alone
+    (orientations derived, as from a camera) and calibrated so; the error labels still come
+    from the classifier on the full deviations.
     """
     # The recordings scored are of the people the model learned from (KERAAL: one person):
     # the question is how well the method tells that person's executions apart, so the
@@ -139,18 +143,21 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
     n_err = len(errors)
     n_folds = len(report.fold_cores)
     allowance = model.meta["allowance_spreads"]
-    folds = [calibration_from([s for s, g in zip(report.loo, report.fold_of) if g != f],
+    loo = report.loo_positions if positions_only else report.loo
+    folds = [calibration_from([s for s, g in zip(loo, report.fold_of) if g != f],
                               allowance_spreads=allowance) for f in range(n_folds)]
     rows, fold_scores = [], []
     for k, (name, _) in enumerate(correct):
         fold = folds[report.fold_of[k]]
-        pct = level_percents(fold, report.loo[k])
+        pct = level_percents(fold, loo[k])
         predicted, confidence = _held_out_label(features, labels, n_err + k,
                                                 report.loo_features[k],
                                                 pct["global"] >= fold.pass_score)
         rows.append(Row(name, "correct", "", "", pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
     for k, (name, rec, error, part) in enumerate(errors):
+        if positions_only:
+            rec = with_derived_orientations(rec)
         per_fold = [level_percents(cal, model.score_with(core, rec)[1])
                     for core, cal in zip(report.fold_cores, folds)]
         fold_scores.append([p["global"] for p in per_fold])

@@ -22,11 +22,12 @@ MAX_EM_POINTS = 2000  # (t, pose) points EM sees at most: the demos' steps, even
 @dataclass
 class FitReport:
     """By-products of a fit: ``loo[k]`` the k-th demo scored by the model of its calibration
-    fold ``fold_of[k]`` (``fold_cores[f]``, fitted without fold f's demos),
-    ``loo_features[k]`` its classifier features; the erroneous recordings' classifier
-    features and labels (by the full model)."""
+    fold ``fold_of[k]`` (``fold_cores[f]``, fitted without fold f's demos), and on its
+    positions only in ``loo_positions[k]``; ``loo_features[k]`` its classifier features; the
+    erroneous recordings' classifier features and labels (by the full model)."""
 
     loo: list[Scored]
+    loo_positions: list[Scored]
     fold_cores: list[CoreFit]
     fold_of: list[int]
     loo_features: list[np.ndarray]

@@ -193,8 +193,8 @@ class ExerciseModel:
                 error_labels + [CORRECT] * len(loo_features))
         log.debug("%s: %d components, held-out demo scores %s", exercise,
                   core.gmm.n_components_, np.round(calibration.loo_scores[:, 0], 1))
-        return model, FitReport(loo, fold_cores, fold_of, loo_features, error_features,
-                                error_labels)
+        return model, FitReport(loo, loo_positions, fold_cores, fold_of, loo_features,
+                                error_features, error_labels)
 
     # -- scoring ------------------------------------------------------------------------------
 

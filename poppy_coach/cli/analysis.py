@@ -62,6 +62,9 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--exercise", action="append", help="only these exercises (repeatable)")
     p.add_argument("--out", type=Path, default=Path("table1.md"),
                    help="Markdown table; a .csv is written beside it (default: %(default)s)")
+    p.add_argument("--positions-only", action="store_true",
+                   help="score on the joint positions only (orientations derived, as from a "
+                        "camera)")
     p.set_defaults(run=_evaluate)
 
     p = commands.add_parser(
@@ -245,7 +248,7 @@ def _evaluate_with(args: argparse.Namespace, progress: Progress) -> int:
             raise InputError(args.index, f"{exercise}: leave-one-out evaluation needs at "
                                          f"least three correct recordings")
         progress.step(f"evaluating {exercise} (leave-one-out)")
-        results.append(evaluate_exercise(exercise, correct, errors))
+        results.append(evaluate_exercise(exercise, correct, errors, args.positions_only))
     progress.clear()
     table = to_markdown(results)
     atomic_write_text(args.out, table + "\n")

@@ -1,0 +1,85 @@
+#!/usr/bin/env python3
+"""Which joints to take relative to their rest posture: the measurement behind
+``rest_posture.TRUNK_JOINTS``.
+
+    .venv/bin/python scripts/compare_rest_variants.py [VARIANT,...]
+
+For each variant (default: all), the joints whose positions ``rest_posture.from_rest``
+takes relative to their rest (the median of the first ``REST_FRAMES`` frames from the
+detected start), it prints the leave-one-subject-out detection AUC of every UI-PRMD
+movement (as ``poppy-coach cross-subject``) and the KERAAL Table I detection AUC of every
+exercise (as ``poppy-coach evaluate``). Variants: none, trunk (SpineMid, Neck), kept
+(trunk and shoulders: the code's choice), arms (the arm joints but the shoulders), every
+(every feature joint).
+"""
+
+import csv
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from poppy_coach.analysis import rest_posture
+from poppy_coach.analysis.cross_subject import Execution, leave_one_subject_out
+from poppy_coach.analysis.evaluation import evaluate_exercise
+from poppy_coach.analysis.features import FEATURE_JOINTS, JOINT_DIM
+from poppy_coach.paths import SHARED_DATA_DIR
+from poppy_coach.recordings import read_recording
+from poppy_coach.skeleton.joints import Joint
+
+TRUNK = (Joint.SpineMid, Joint.Neck)
+SHOULDERS = (Joint.ShoulderLeft, Joint.ShoulderRight)
+VARIANTS = {
+    "none": (),
+    "trunk": TRUNK,
+    "kept": rest_posture.TRUNK_JOINTS,
+    "arms": tuple(j for j in FEATURE_JOINTS if j not in TRUNK + SHOULDERS
+                  and j != Joint.SpineShoulder),
+    "every": tuple(j for j in FEATURE_JOINTS if j != Joint.SpineShoulder),  # the origin
+}
+
+
+def columns(joints: tuple[Joint, ...]) -> np.ndarray:
+    """Position columns of ``joints`` in a flat pose (as ``rest_posture.trunk_columns``)."""
+    return np.array([FEATURE_JOINTS.index(j) * JOINT_DIM + 4 + c for j in joints
+                     for c in range(3)], dtype=int)
+
+
+def uiprmd_aucs() -> list[str]:
+    index = SHARED_DATA_DIR / "uiprmd" / "index.csv"
+    rows = list(csv.DictReader(open(index)))
+    out = []
+    for movement in sorted({r["exercise"] for r in rows}):
+        executions = [Execution(r["file"], read_recording(index.parent / r["file"]),
+                                r["subject"], r["label"] == "correct")
+                      for r in rows if r["exercise"] == movement]
+        out.append(f"{movement} {leave_one_subject_out(movement, executions).auc:.2f}")
+    return out
+
+
+def keraal_aucs() -> list[str]:
+    index = SHARED_DATA_DIR / "keraal" / "index.csv"
+    rows = list(csv.DictReader(open(index)))
+    out = []
+    for exercise in sorted({r["exercise"] for r in rows}):
+        mine = [r for r in rows if r["exercise"] == exercise]
+        correct = [(Path(r["file"]).name, read_recording(index.parent / r["file"]))
+                   for r in mine if r["label"] == "correct"]
+        errors = [(Path(r["file"]).name, read_recording(index.parent / r["file"]), r["error"],
+                   r["body_part"]) for r in mine if r["label"] == "error"]
+        out.append(f"{exercise} {evaluate_exercise(exercise, correct, errors).auc:.2f}")
+    return out
+
+
+def main() -> None:
+    names = sys.argv[1].split(",") if len(sys.argv) > 1 else list(VARIANTS)
+    for name in names:
+        chosen = columns(VARIANTS[name])
+        # from_rest reads the module's trunk_columns at each call.
+        rest_posture.trunk_columns = lambda chosen=chosen: chosen
+        print(f"{name}: UI-PRMD {', '.join(uiprmd_aucs())}; KERAAL {', '.join(keraal_aucs())}",
+              flush=True)
+
+
+if __name__ == "__main__":
+    main()
