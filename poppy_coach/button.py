@@ -43,8 +43,9 @@ class PressKind(str, enum.Enum):
 
 # What a remote or a keyboard sends, as the press it stands for.
 # "discard": the short press that discards the last expert demonstration (teach mode).
-REMOTE_COMMANDS = {"start": PressKind.SHORT, "teach": PressKind.LONG, "stop": PressKind.VERY_LONG,
-                   "discard": PressKind.SHORT, **{kind.value: kind for kind in PressKind}}
+NAMED_REMOTE_COMMANDS = {"start": PressKind.SHORT, "teach": PressKind.LONG,
+                         "stop": PressKind.VERY_LONG, "discard": PressKind.SHORT}
+REMOTE_COMMANDS = {**NAMED_REMOTE_COMMANDS, **{kind.value: kind for kind in PressKind}}
 KEYBOARD_COMMANDS = {"": PressKind.SHORT, "t": PressKind.LONG, "l": PressKind.LONG,
                      "s": PressKind.VERY_LONG, "q": PressKind.VERY_LONG}
 
@@ -62,12 +63,12 @@ class PressHandlers:
         self.on_long = on_long
         self.on_very_long = on_very_long
         # A remote "start" must not stop a running session as a short press would: with
-        # ``on_remote`` the commands "start", "teach", "stop", "discard" reach it as sent.
+        # ``on_remote`` the NAMED_REMOTE_COMMANDS reach it as sent.
         self.on_remote = on_remote
 
     def remote(self, command: str) -> None:
         """A command from a remote control: "start", "teach", "stop", or a press kind."""
-        if self.on_remote is not None and command in ("start", "teach", "stop", "discard"):
+        if self.on_remote is not None and command in NAMED_REMOTE_COMMANDS:
             log.info("remote command %s", command)
             try:
                 self.on_remote(command)
@@ -210,9 +211,8 @@ class RemoteControl:
         except Exception:
             command = None
         if command not in REMOTE_COMMANDS:
-            log.warning("%s: ignored remote command %r (expected start, teach, stop or "
-                        "discard)",
-                        sample.key_expr, command)
+            log.warning("%s: ignored remote command %r (expected %s)", sample.key_expr,
+                        command, ", ".join(NAMED_REMOTE_COMMANDS))
             return
         self.handlers.remote(command)
 

@@ -9,8 +9,8 @@ import json
 import sys
 from pathlib import Path
 
-from poppy_coach.cli.options import (add_index_option, index_rows, load_model, positive_float,
-                                     positive_int, read_csv, read_rows)
+from poppy_coach.cli.options import (add_index_option, add_robot_options, index_rows, load_model,
+                                     positive_float, positive_int, read_csv, read_rows)
 from poppy_coach.errors import InputError
 from poppy_coach.paths import MODELS_DIR
 
@@ -83,15 +83,13 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--appends", type=positive_int, default=300)
     p.set_defaults(run=_parts_benchmark)
 
-    from poppy_coach.cli.robot import _robot_options
-
     p = commands.add_parser("robot-benchmark",
                             help="replay fidelity: present positions against a played move")
     p.add_argument("name", nargs="?", default="etirementLatGT", help="a move (default %(default)s)")
     p.add_argument("--speed", type=positive_float, default=1.0, help="speed factor (default 1)")
     p.add_argument("--rate", type=positive_float, default=50.0,
                    help="goal updates per second (default 50)")
-    _robot_options(p)
+    add_robot_options(p)
     p.set_defaults(run=_robot_benchmark)
 
 
@@ -172,7 +170,7 @@ def _parts_benchmark(args: argparse.Namespace) -> int:
 
 def _robot_benchmark(args: argparse.Namespace) -> int:
     from poppy_coach.benchmark.robot import FidelityReport, replay_fidelity
-    from poppy_coach.cli.robot import _with_robot
+    from poppy_coach.cli.robot import with_robot
     from poppy_coach.robot import load_move
 
     move = load_move(args.name, args.motions_dir)
@@ -183,4 +181,4 @@ def _robot_benchmark(args: argparse.Namespace) -> int:
                               args.simulator or "real robot", figures).lines())
         return 0
 
-    return _with_robot(args, measure, rate=args.rate)
+    return with_robot(args, measure, rate=args.rate)

@@ -1,9 +1,10 @@
 """Options, argument types and inputs shared by the command modules.
 
 Every option that several commands take is defined here once: the configuration file, the
-language (the phrase book's), the robot's body parts, the models directory, and the index
-CSV of labelled recordings with its reader; so is loading a model file. Heavy modules
-(numpy, the robot package) are imported only when a value is needed.
+language (the phrase book's), the robot's body parts, the robot to open, the motions and
+models directories, and the index CSV of labelled recordings with its reader; so is loading
+a model file. Heavy modules (numpy, the robot package) are imported only when a value is
+needed.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Iterator
 
 from poppy_coach.errors import InputError
-from poppy_coach.paths import MODELS_DIR, SHARED_DATA_DIR
+from poppy_coach.paths import MODELS_DIR, MOTIONS_DIR, SHARED_DATA_DIR
 from poppy_coach.phrases import LANGUAGES
 
 if TYPE_CHECKING:
@@ -44,6 +45,24 @@ def add_models_dir_option(parser: argparse.ArgumentParser, what: str) -> None:
     """``--models-dir DIR``: where the exercise models (<EXERCISE>.npz) are."""
     parser.add_argument("--models-dir", type=Path, default=MODELS_DIR,
                         help=f"{what} (default: %(default)s)")
+
+
+def add_motions_dir_option(parser: argparse.ArgumentParser,
+                           what: str = "where moves and exercises live") -> None:
+    """``--motions-dir DIR``: where the moves (NAME.json) and exercises are."""
+    parser.add_argument("--motions-dir", type=Path, default=MOTIONS_DIR,
+                        help=f"{what} (default {MOTIONS_DIR})")
+
+
+def add_robot_options(parser: argparse.ArgumentParser) -> None:
+    """The robot to open (``cli.robot.with_robot``): --simulator, --port, --wrists, and
+    --motions-dir."""
+    parser.add_argument("--simulator", choices=["dummy"], help="use pypot's dummy simulator")
+    parser.add_argument("--port", default="auto",
+                        help="serial port of the motor bus (default auto)")
+    parser.add_argument("--wrists", action="store_true",
+                        help="the robot has the KERAAL wrist motors (ids 45, 46, 55, 56)")
+    add_motions_dir_option(parser)
 
 
 def add_index_option(parser: argparse.ArgumentParser, what: str = "index CSV",

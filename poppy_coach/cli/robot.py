@@ -8,24 +8,11 @@ import threading
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable
 
-from poppy_coach.cli.options import BODY_PARTS, add_language_option, positive_float
+from poppy_coach.cli.options import (BODY_PARTS, add_language_option, add_motions_dir_option,
+                                     add_robot_options, positive_float)
 
 if TYPE_CHECKING:
     from poppy_coach.robot import Robot
-
-
-def _robot_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--simulator", choices=["dummy"], help="use pypot's dummy simulator")
-    p.add_argument("--port", default="auto", help="serial port of the motor bus (default auto)")
-    p.add_argument("--wrists", action="store_true",
-                   help="the robot has the KERAAL wrist motors (ids 45, 46, 55, 56)")
-    _dir_option(p)
-
-
-def _dir_option(p: argparse.ArgumentParser) -> None:
-    from poppy_coach.paths import MOTIONS_DIR
-    p.add_argument("--motions-dir", type=Path, default=MOTIONS_DIR,
-                   help=f"where moves and exercises live (default {MOTIONS_DIR})")
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -49,7 +36,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                    help="with --simulator dummy: a simulated therapist's hand moves the "
                         "robot along these moves (files or names of moves), one after the "
                         "other, with tremor and a pause")
-    _robot_options(p)
+    add_robot_options(p)
     p.set_defaults(run=teach)
 
     p = commands.add_parser("play", help="play a move or an exercise on the robot")
@@ -63,13 +50,13 @@ def register(commands: argparse._SubParsersAction) -> None:
                    help="hold the last posture or go to rest (default: hold for a move, "
                         "rest for an exercise)")
     add_language_option(p, "--language", "--lang", what="language of the cues")
-    _robot_options(p)
+    add_robot_options(p)
     p.set_defaults(run=play)
 
     p = commands.add_parser("import-keraal",
                             help="import the KERAAL robot's moves and exercises")
     p.add_argument("dir", type=Path, help="a directory with mov/ and exo/ (KERAAL poppy data)")
-    _dir_option(p)
+    add_motions_dir_option(p)
     p.set_defaults(run=import_keraal)
 
     p = commands.add_parser("motions", help="list moves and exercises with their durations",
@@ -77,11 +64,11 @@ def register(commands: argparse._SubParsersAction) -> None:
                                         "(NAME.exercise.json) of the motions directory: "
                                         "kind, name, duration, then a move's samples and "
                                         "motors or an exercise's moves, pauses and title.")
-    _dir_option(p)
+    add_motions_dir_option(p)
     p.set_defaults(run=motions)
 
 
-def _with_robot(args: argparse.Namespace, body: Callable[[Robot], int], **options: object) -> int:
+def with_robot(args: argparse.Namespace, body: Callable[[Robot], int], **options: object) -> int:
     """Open the robot of ``args``, run ``body(robot)`` and close it; a robot failure (the bus,
     a busy robot) is one line on stderr and exit status 1."""
     from poppy_coach.robot import RobotBusy, RobotError, open_robot
@@ -142,7 +129,7 @@ def teach(args: argparse.Namespace) -> int:
         print(f"saved {path}: {move.duration:.2f} s, {len(move.times)} samples")
         return 0
 
-    return _with_robot(args, record)
+    return with_robot(args, record)
 
 
 def _guide_file(guide: str, motions_dir: Path) -> Path:
@@ -193,7 +180,7 @@ def play(args: argparse.Namespace) -> int:
         print(f"played {args.name}")
         return 0
 
-    return _with_robot(args, run)
+    return with_robot(args, run)
 
 
 def import_keraal(args: argparse.Namespace) -> int:

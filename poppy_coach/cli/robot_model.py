@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from poppy_coach.cli.options import DEFAULT_INDEX, index_rows, positive_int, read_rows
+from poppy_coach.cli.options import (add_index_option, add_motions_dir_option, index_rows,
+                                     positive_int, read_rows)
 from poppy_coach.errors import InputError
-from poppy_coach.paths import MOTIONS_DIR
 
 
 def register(commands: argparse._SubParsersAction) -> None:
@@ -19,7 +19,7 @@ def register(commands: argparse._SubParsersAction) -> None:
                     "robot's exercise would show (forward kinematics of the Poppy Torso), "
                     "and score the indexed human recordings with it, next to the model "
                     "learned from the human experts (as `poppy-coach evaluate`).")
-    p.add_argument("--index", type=Path, default=DEFAULT_INDEX, help="index CSV of recordings")
+    add_index_option(p, "index CSV of recordings")
     p.add_argument("--exercise", action="append",
                    help="only these exercises (repeatable; default: every indexed one)")
     p.add_argument("--demos", type=positive_int, default=5,
@@ -27,8 +27,7 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="their random seed (default 0)")
     p.add_argument("--unmirrored", action="store_true",
                    help="also the robot model without the mirror (robot's left = person's left)")
-    p.add_argument("--motions-dir", type=Path, default=MOTIONS_DIR,
-                   help="where the exercises (NAME.exercise.json) and moves are")
+    add_motions_dir_option(p, "where the exercises (NAME.exercise.json) and moves are")
     p.add_argument("--out", type=Path, help="also write the table (Markdown) here")
     p.set_defaults(run=_study)
 

@@ -686,11 +686,7 @@ class Coach:
         start of each session; a bad file is logged and the configuration's is used."""
         if self.workshop is None:
             return self.settings.programme
-        try:
-            return self.workshop.programme.entries()
-        except InputError as e:
-            log.error("%s; this session follows the configured programme", e)
-            return self.settings.programme
+        return self.workshop.programme.entries_or_default()
 
     def _introduce_taught(self, plan: ExercisePlan) -> None:
         from poppy_coach.session.library import taught_number

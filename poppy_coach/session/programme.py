@@ -55,6 +55,15 @@ class Programme:
             raise ProgrammeError(self.path, f"invalid JSON: {e}") from None
         return _parse(doc, self.path)
 
+    def entries_or_default(self) -> tuple[ExercisePlan, ...]:
+        """The programme now; a bad file (hand-edited) is logged and ``default`` used, so
+        that the robot still coaches."""
+        try:
+            return self.entries()
+        except ProgrammeError as e:
+            log.error("%s; the configured programme is used", e)
+            return self.default
+
     def add(self, exercise: str, repetitions: int = 3) -> tuple[ExercisePlan, ...]:
         """Add ``exercise`` at the end (or change its repetitions if it is there already)."""
         _check_repetitions(repetitions)

@@ -78,7 +78,7 @@ class CoachService:
 
         cfg = self.config
         workshop = self._workshop()
-        self.programme = self._read_programme(workshop)
+        self.programme = workshop.programme.entries_or_default()
         self._check_exercises(workshop)
         if self.voice is None:
             self.voice = Voice.from_config(cfg)
@@ -179,15 +179,6 @@ class CoachService:
                         unlike_below=self.settings.praise_threshold,
                         repetitions=round(sum(p.repetitions for p in self.settings.programme)
                                           / max(1, len(self.settings.programme))))
-
-    def _read_programme(self, workshop: Any) -> tuple:
-        from poppy_coach.session.programme import ProgrammeError
-
-        try:
-            return workshop.programme.entries()
-        except ProgrammeError as e:  # a hand-edited file: the robot still coaches
-            log.error("%s; the configured programme is used", e)
-            return self.settings.programme
 
     def _load_models(self, workshop: Any) -> Callable[[str], Any]:
         from poppy_coach.session.models import assessor_factory
