@@ -159,7 +159,8 @@ class Workshop:
             path.replace(path.with_name(f"discarded-{number}{DEMO_SUFFIX}"))
 
     def saved_demos(self, exercise: str) -> list[Recording]:
-        """The demonstrations on disk, in order (what the learning reads)."""
+        """The demonstrations kept on disk, in order: the record of what the model was learned
+        from (learning itself takes them from memory, as they come)."""
         paths = sorted(self.library.demos_dir(exercise).glob(f"demo-*{DEMO_SUFFIX}"),
                        key=lambda p: int(p.stem.split("-")[1]))
         return [read_recording(p) for p in paths]
