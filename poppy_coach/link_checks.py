@@ -81,10 +81,10 @@ class SecureLink(Protocol):
     access_control: bool
 
 
-def security_problems(link: SecureLink, *, check_files: bool = True) -> list[tuple[str, str]]:
+def security_problems(link: SecureLink) -> list[tuple[str, str]]:
     """What is wrong with the security keys of ``link``: (key, message) pairs, empty if
-    nothing. ``check_files``: the files named must exist, be readable, and hold no secret
-    that every user of the machine can read."""
+    nothing. The files named must exist, be readable, and hold no secret that every user of
+    the machine can read."""
     problems: list[tuple[str, str]] = []
     endpoints = [("listen", e) for e in link.listen] + [("connect", e) for e in link.connect]
     if link.tls_ca:
@@ -115,11 +115,10 @@ def security_problems(link: SecureLink, *, check_files: bool = True) -> list[tup
     if link.access_control and not link.credentials_file:
         problems.append(("credentials_file", "link.access_control knows peers by their user "
                                              "name: set link.credentials_file"))
-    if check_files:
-        for key in FILE_KEYS:
-            problem = _file_problem(key, getattr(link, key))
-            if problem:
-                problems.append((key, problem))
+    for key in FILE_KEYS:
+        problem = _file_problem(key, getattr(link, key))
+        if problem:
+            problems.append((key, problem))
     return problems
 
 

@@ -182,7 +182,8 @@ def test_an_unauthenticated_peer_is_refused(clinic, intruder):
     credentials, port, robot = clinic
     session = open_session(_intruders(credentials, port)[intruder])
     try:
-        assert _refused(session), "the robot let the peer in"
+        # Not connected for a while, not merely not yet (a peer's link can come up after open)
+        assert not _wait(lambda: not _refused(session), SETTLE), "the robot let the peer in"
         before = (robot.receiver.stats.received, len(robot.commands))
         received = _results_reader(session, results_prefix(SITE, ROBOT) + "/**")
         publisher = session.declare_publisher(skeleton_key(SITE, ROBOT))

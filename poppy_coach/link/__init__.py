@@ -1,7 +1,7 @@
 """The link between the Kinect host and the robot: wire format, zenoh session, host, receiver.
 
 Only ``wire`` is imported here; ``keys`` needs no zenoh either (the button, the results
-publisher and the configuration use it); the other modules import zenoh (the ``link`` extra).
+publisher and the remote control use it); the other modules import zenoh (the ``link`` extra).
 """
 
 from poppy_coach.link.wire import FrameError, WireFrame, decode, encode

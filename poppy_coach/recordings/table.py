@@ -65,8 +65,8 @@ def parse_rows(path: str | Path, text: str, allowed_columns: tuple[int, ...]
 
 
 def _parse_uniform(text: str, width: int) -> tuple[np.ndarray, np.ndarray] | None:
-    """The usual file at C speed (numpy's loadtxt, 5x faster; the same float parsing): every
-    row ``width`` finite numbers separated by spaces. None for anything else (commas, other
+    """The usual file at C speed (numpy's loadtxt; the same float parsing): every row
+    ``width`` finite numbers separated by spaces. None for anything else (commas, other
     widths, bad values), which the row-by-row parser then reads or reports with its row."""
     if "," in text:
         return None

@@ -27,6 +27,9 @@ _ORDER: tuple[Joint, ...] = (
     Joint.AnkleRight,
 )
 _EPS = 1e-9
+# The joints Kinect orients (all but END_JOINTS), as a mask and as indices.
+_ORIENTED = np.array([Joint(j) not in END_JOINTS for j in range(N_JOINTS)])
+_ORIENTED_INDEX = np.flatnonzero(_ORIENTED)
 
 
 def bone_directions(positions: np.ndarray) -> np.ndarray:
@@ -64,15 +67,13 @@ def derive_orientations(positions: np.ndarray) -> np.ndarray:
             base = frames[:, PARENT[j]]
         frames[:, j] = _min_rotation(base[..., :, 1], bones[:, j]) @ base
     q = np.zeros((n, N_JOINTS, 4))
-    derived = [j for j in range(N_JOINTS) if Joint(j) not in END_JOINTS]
-    q[:, derived] = quaternion.from_matrix(frames[:, derived])
+    q[:, _ORIENTED_INDEX] = quaternion.from_matrix(frames[:, _ORIENTED_INDEX])
     return quaternion.make_sign_continuous(q)
 
 
 def missing_orientations(orientations: np.ndarray) -> np.ndarray:
     """(T, 25) True where a joint that Kinect orients has no quaternion (zero norm)."""
-    has_frame = np.array([Joint(j) not in END_JOINTS for j in range(N_JOINTS)])
-    return (np.linalg.norm(orientations, axis=-1) < 0.5) & has_frame
+    return (np.linalg.norm(orientations, axis=-1) < 0.5) & _ORIENTED
 
 
 def fill_missing_orientations(positions: np.ndarray, orientations: np.ndarray

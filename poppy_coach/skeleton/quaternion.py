@@ -2,7 +2,7 @@
 for their products and their signs (into a reference's hemisphere, or continuous in time).
 
 Conversions go through scipy's Rotation (scalar-first), imported by the conversions only
-(they serve position-only sources; scipy.spatial costs half a second to import). The
+(they serve position-only sources; scipy.spatial is slow to import). The
 Hamilton product is written here (the GMM's batches need it faster than scipy's), and so is
 sign handling, which scipy leaves to the caller.
 """
