@@ -108,6 +108,11 @@ def test_cross_subject_command_prints_auc_and_unseen_scores():
     result = json.loads(out.stdout.splitlines()[0])
     assert result["exercise"] == "m07" and result["subjects"] == ["s01", "s02", "s03"]
     assert 0.0 <= result["auc"] <= 1.0 and len(result["scores"]) == 18
+    # The AUC is that of the scores printed (to their rounding: a pair within 0.01 may flip).
+    correct = [s["global"] for s in result["scores"] if s["correct"]]
+    wrong = [s["global"] for s in result["scores"] if not s["correct"]]
+    assert result["auc"] == pytest.approx(detection_auc(np.array(correct), np.array(wrong)),
+                                          abs=0.02)
     assert set(result["per_subject_auc"]) == {"s01", "s02", "s03"}
 
 

@@ -37,9 +37,11 @@ _IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
 
 # The skeleton every body is redrawn on: (joint, parent, length in spine lengths, the pair
-# of joints whose direction the bone takes). Lengths are the medians measured on KERAAL,
-# KIMORE and UI-PRMD people (`scripts/bone_lengths.py`: arms and
-# shoulders vary by 8-10 % between people, the neck by 1 %). Redrawing each bone with its
+# of joints whose direction the bone takes). Lengths are near the medians measured on
+# KERAAL, KIMORE and UI-PRMD people, one length for both sides (`scripts/bone_lengths.py`
+# prints shoulder 0.73/0.75, upper arm 1.17/1.14, forearm 1.05/1.05; arms and shoulders
+# vary by 9-10 % between people, the neck by 1 %); the hand's 0.25 is not measured there
+# (it prints 0.32, UI-PRMD's hands at 0). Redrawing each bone with its
 # measured direction and the canonical length keeps the movement (every bone's direction)
 # and drops the body (arm length, shoulder width), which otherwise reads as a posture
 # difference: an unseen person's correct execution scored like an error before this. The

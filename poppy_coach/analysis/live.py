@@ -470,19 +470,18 @@ class LiveAssessor:
                               float(self._times[last % self._ring]),
                               self._level_percent(rows, 0))]
 
-    def _final_alignment(self, rows: np.ndarray) -> Scored:
+    def _final_alignment(self, rows: np.ndarray, poses: np.ndarray) -> Scored:
         """The repetition's frames aligned to the ideal movement with both ends known, by
         the offline open-end DTW (``dtw.align_costs``) on the cost rows kept frame by
         frame, and scored at their aligned ideal times: the repetition scored as
         ``model.score`` scores a recording. O(repetition x ideal steps), once per
         repetition; the online alignment drove the events during the movement (its argmin
         may jump between similar phases, and the classifier reads deviations phase by
-        phase)."""
+        phase). ``poses``: the frames of ``rows`` relative to the rest (``_relative``)."""
         model = self.model
         alignment = dtw.align_costs(self._cost_rows[rows], model.band, open_end=True)
         j = alignment.index_of_x(len(rows))
         times = model.ideal_times[j]
-        poses = self._relative(rows)
         points = np.concatenate([times[:, None], poses], axis=1)
         frame_scores = self._scorer.batch(points) + self._time_terms[j]
         self._ideal_index[rows] = j
@@ -500,10 +499,12 @@ class LiveAssessor:
             return events + self._abandon(end)
         t_end = float(self._times[end % self._ring])
         events += self._close_segment(end, t_end)
-        scored = self._final_alignment(rows)
+        poses = self._relative(rows)
+        scored = self._final_alignment(rows, poses)
+        # The global percent is the parts' mean: the joint level's own is not needed here.
         percents = with_global_of_parts({lv: self._final_percent(rows, scored, n)
-                                         for n, lv in enumerate(LEVELS)})
-        error = self._error(rows, scored)
+                                         for n, lv in enumerate(LEVELS) if lv != "global"})
+        error = self._error(poses, scored)
         last = len(rows) - 1  # a segment never reached is empty at the repetition's end
         segments = [{"index": n, "kind": seg.kind,
                      "start": float(self._times[rows[min(seg.start, last)]]),
@@ -524,11 +525,10 @@ class LiveAssessor:
         self._reset_repetition()
         return events
 
-    def _error(self, rows: np.ndarray, scored: Scored) -> dict | None:
-        """The model's classifier on the repetition's frames (``assessment.recognise_error``,
+    def _error(self, poses: np.ndarray, scored: Scored) -> dict | None:
+        """The model's classifier on the repetition's poses (``assessment.recognise_error``,
         as offline), if it names an error confidently enough."""
-        report = recognise_error(self.model, self._relative(rows), scored, self._advice,
-                                 self.language)
+        report = recognise_error(self.model, poses, scored, self._advice, self.language)
         if report is None or report.label == UNKNOWN:
             return None
         if self.min_confidence is not None and report.confidence < self.min_confidence:

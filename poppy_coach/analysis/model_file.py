@@ -31,6 +31,10 @@ MODEL_FORMAT = "poppy-coach-exercise-model"
 # 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by
 # subject, motion agreement (another movement); 2: calibration over alignment pairs, open end.
 MODEL_VERSION = 4
+# A shipped model (models/*.npz) is ~4 MB, ~7 MB unpacked: a header promising far more
+# than these limits is corrupt.
+MAX_ARRAY_BYTES = 256 * 2**20
+MAX_MODEL_BYTES = 512 * 2**20
 
 
 def write_model(model: ExerciseModel, path: str | Path) -> None:
@@ -153,9 +157,6 @@ def _fields(arrays: dict[str, np.ndarray], meta: dict, source: str) -> dict[str,
                 band=float(meta["band"]), meta=dict(meta.get("training") or {}),
                 position_calibration=calibration("position_calibration",
                                                  "position_pass_score"))
-
-MAX_ARRAY_BYTES = 256 * 2**20  # a model holds ~4 MB; a header promising more is corrupt
-MAX_MODEL_BYTES = 512 * 2**20
 
 
 def _read_npz(path: str | Path, source: str) -> dict[str, np.ndarray]:
