@@ -95,7 +95,7 @@ def face_sensor(positions: np.ndarray, orientations: np.ndarray, yaw: float
     c, s = np.cos(yaw), np.sin(yaw)
     rotation = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
     # turn * q by qmul, the same to the bit as the product matrix once written out here for
-    # speed: qmul builds it by one gather now (~6 us a frame, not the ~40 of np.stack).
+    # speed: qmul builds it by one gather now, no longer by np.stack calls.
     turn = np.array([np.cos(yaw / 2), 0.0, np.sin(yaw / 2), 0.0])
     return positions @ rotation.T, quaternion.qmul(turn, orientations)
 

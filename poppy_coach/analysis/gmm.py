@@ -59,8 +59,8 @@ def _precision_cholesky(covariances: np.ndarray) -> np.ndarray:
     Raises numpy.linalg.LinAlgError when a covariance is not positive definite.
     """
     # Single-threaded here too (the marginals of scoring, loading a model): OpenBLAS
-    # threads made each small factorisation take 2-8 ms instead of 0.1 ms on a loaded
-    # 2-core machine, most of all on the first fit of a process (the pool starting).
+    # threads made these small factorisations many times slower on a loaded 2-core
+    # machine, most of all on the first fit of a process (the pool starting).
     with single_thread_blas():
         return np.swapaxes(_inverse_lower(np.linalg.cholesky(covariances)), 1, 2)
 

@@ -14,7 +14,7 @@ still moves away from its rest and still scores low.
 Only the trunk and the shoulders: an arm's resting place (hands on the lap, here or
 there) does not say where the arm goes when it is raised straight, so taking the arms'
 rest out too moved every later pose by the rest's own variation (KERAAL ELK, one person:
-detection AUC 0.96 -> 0.59, docs/analysis.md).
+detection AUC 0.96 -> 0.67, `scripts/compare_rest_variants.py`).
 """
 
 from __future__ import annotations
@@ -29,7 +29,8 @@ from poppy_coach.skeleton.joints import Joint
 
 # The trunk's joints whose position moves with posture (SpineShoulder is the origin),
 # shoulders included: how they are held (raised, drawn forward) is posture too. Without
-# them, shoulder extension (UI-PRMD m08) was misordered more often (AUC 0.78 against 0.84).
+# them, shoulder extension (UI-PRMD m08) was misordered more often (AUC 0.77 against 0.83,
+# `scripts/compare_rest_variants.py`).
 TRUNK_JOINTS: tuple[Joint, ...] = (Joint.SpineMid, Joint.Neck, Joint.ShoulderLeft,
                                    Joint.ShoulderRight)
 # Half the start margin: the motion value lags the movement by about half its window, so
