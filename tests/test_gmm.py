@@ -198,6 +198,23 @@ def test_arrays_round_trip_gives_identical_scores():
     assert RiemannianGMM.from_arrays(gmm.to_arrays()).manifold_ == SMALL
 
 
+def test_sphere_floor_widens_only_the_orientations_and_survives_the_round_trip():
+    """``reg_covar_sphere``: the S^3 coordinates' own covariance floor (the orientations a
+    sensor estimates worse than its positions), the other coordinates keep ``reg_covar``."""
+    X, _ = _three_clusters(seed=8)
+    plain = RiemannianGMM(n_components=3, reg_covar=1e-4).fit(X, SMALL)
+    wide = RiemannianGMM(n_components=3, reg_covar=1e-4, reg_covar_sphere=0.5).fit(X, SMALL)
+    sphere = SMALL.sphere_tangent_index.ravel()
+    others = np.setdiff1d(np.arange(SMALL.tangent_dim), sphere)
+    diag_plain = np.diagonal(plain.covariances_, axis1=1, axis2=2)
+    diag_wide = np.diagonal(wide.covariances_, axis1=1, axis2=2)
+    assert np.all(diag_wide[:, sphere] >= 0.5) and np.all(diag_plain[:, sphere] < 0.5)
+    np.testing.assert_allclose(diag_wide[:, others], diag_plain[:, others], rtol=0.05)
+    back = RiemannianGMM.from_arrays(_round_trip(wide.to_arrays()), SMALL)
+    assert back.reg_covar_sphere == 0.5 and back.reg_covar == 1e-4
+    np.testing.assert_array_equal(back.score_samples(X), wide.score_samples(X))
+
+
 def test_from_arrays_rejects_bad_input():
     X, _ = _three_clusters(seed=7)
     good = RiemannianGMM(n_components=2).fit(X, SMALL).to_arrays()
@@ -206,6 +223,7 @@ def test_from_arrays_rejects_bad_input():
         "covariances": lambda d: d.__setitem__("covariances", d["covariances"][:, :3, :3]),
         "weights": lambda d: d.__setitem__("weights", d["weights"] * 2),
         "gmm_version": lambda d: d.__setitem__("gmm_version", np.array(99)),
+        "hyper": lambda d: d.__setitem__("hyper", d["hyper"][:6]),  # layout 1's
     }
     for key, spoil in cases.items():
         d = dict(good)

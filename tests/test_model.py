@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import KERAAL_COPIES
 
 from poppy_coach.analysis.assessment import segment_scores
 from poppy_coach.analysis.calibration import level_percents
@@ -386,3 +387,43 @@ def test_another_exercise_is_not_recognised_and_gets_no_advice():
             assert a.recognised or a.error is None
         print(f"{exercise} model: motion agreement " + "; ".join(
             f"{ex} {min(v):.2f} to {max(v):.2f}" for ex, v in sorted(by_exercise.items())))
+
+
+def _twisted_about_the_arm_bones(recording, degrees: float):
+    """The recording with every arm joint's orientation turned about its own bone (Kinect
+    v2's local y axis): the twist a sensor estimates worst, the positions unchanged."""
+    from dataclasses import replace
+
+    from poppy_coach.skeleton.joints import Joint
+    from poppy_coach.skeleton.quaternion import qmul
+
+    half = np.radians(degrees) / 2
+    twist = np.array([np.cos(half), 0.0, np.sin(half), 0.0])
+    orientations = recording.orientations.copy()
+    for joint in (Joint.ElbowLeft, Joint.WristLeft, Joint.ElbowRight, Joint.WristRight):
+        orientations[:, joint] = qmul(orientations[:, joint], twist)
+    return replace(recording, orientations=orientations)
+
+
+def test_a_twist_about_the_arm_bones_costs_less_with_the_orientation_floor():
+    """``DEFAULT_ORIENTATION_REG_COVAR``: the orientations weigh less than the positions, so
+    that a twist the sensor gets wrong (KIMORE's people, docs/analysis.md) costs less than
+    with the positions' floor on them. Learned from two demos, scored on the third; the cost
+    is the fall of its mean pair log-likelihood, in the calibration's own spreads (what the
+    percent reads)."""
+    from poppy_coach.analysis.model import DEFAULT_REG_COVAR
+
+    demos = [read_recording(KERAAL_COPIES / f"G3-CTK-C-{i}.txt.gz") for i in range(3)]
+    twisted = _twisted_about_the_arm_bones(demos[2], 40)
+    cost = {}
+    for name, hyper in (("positions' floor", {"orientation_reg_covar": DEFAULT_REG_COVAR}),
+                        ("orientation floor", {})):
+        model = ExerciseModel.fit("CTK", demos[:2], n_components=4, **hyper)
+        fall = model.score(demos[2])[1].scores - model.score(twisted)[1].scores
+        cost[name] = fall / model.calibration.spread
+    for level in ("global", "left_arm", "right_arm"):
+        k = LEVELS.index(level)
+        assert cost["positions' floor"][k] > 0, (level, cost)  # a cost without the floor
+        assert cost["orientation floor"][k] < cost["positions' floor"][k] / 4, (level, cost)
+    # The spine's joints are not twisted: neither model moves there.
+    assert abs(cost["orientation floor"][LEVELS.index("spine")]) < 0.1, cost

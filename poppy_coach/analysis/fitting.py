@@ -86,17 +86,20 @@ class DemoAligner:
 
 
 def fit_core(aligner: DemoAligner, members: list[int], n_components: int | None,
-              reg_covar: float, init: RiemannianGMM | None = None) -> CoreFit:
+              regularisation: tuple[float, float],
+              init: RiemannianGMM | None = None) -> CoreFit:
     """The GMM and GMR of the demos ``members``; ``init``: a GMM to warm-start EM from (the
     model of all demos, for a calibration fold that leaves a few out; its number of
-    components is kept, ``n_components`` then unused)."""
+    components is kept, ``n_components`` then unused); ``regularisation``: the covariance
+    floors (positions and time, orientations)."""
     points, times = aligner.warp(members)
     if init is not None:
         k = init.n_components_
     else:
         k = None if n_components is None else min(n_components, len(points))
-    gmm = RiemannianGMM(n_components=k, reg_covar=reg_covar).fit(points, time_pose_manifold(),
-                                                                 init)
+    reg_covar, reg_covar_sphere = regularisation
+    gmm = RiemannianGMM(n_components=k, reg_covar=reg_covar, reg_covar_sphere=reg_covar_sphere
+                        ).fit(points, time_pose_manifold(), init)
     means, covariances = gmr(gmm, times)
     return CoreFit(gmm, times, means, covariances)
 

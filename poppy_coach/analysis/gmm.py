@@ -24,7 +24,7 @@ from poppy_coach.errors import ModelError
 log = logging.getLogger(__name__)
 
 _LOG_2PI = np.log(2 * np.pi)
-ARRAYS_VERSION = 1  # layout of to_arrays(); bump on any change
+ARRAYS_VERSION = 2  # layout of to_arrays(); bump on any change (2: hyper holds reg_covar_sphere)
 # Karcher tolerance inside EM (norm of the last mean update, radians / feature units):
 # a mean error of 1e-6 changes the log-likelihood by ~N_k * 1e-12 / reg_covar, far below
 # EM's own tolerance, and costs about half the iterations of 1e-8.
@@ -106,10 +106,15 @@ class RiemannianGMM:
         tol: float = 1e-4,
         max_iter: int = 100,
         random_state: int = 0,
+        reg_covar_sphere: float | None = None,
     ):
         self.n_components = n_components
         self.max_components = max_components
         self.reg_covar = reg_covar
+        # Floor added to the covariance of the S^3 factors' tangent coordinates (None: the
+        # same as reg_covar): a sensor whose orientations are less reliable than its
+        # positions gets a wider one, so that they weigh less in the likelihood.
+        self.reg_covar_sphere = reg_covar_sphere
         self.tol = tol
         self.max_iter = max_iter
         self.random_state = random_state
@@ -205,31 +210,42 @@ class RiemannianGMM:
         trace = np.einsum("kai,kab,kbi->k", prec_chol, scatter, prec_chol)
         return -0.5 * (log_det + trace)
 
+    def _sphere_floor(self) -> float:
+        """The S^3 coordinates' covariance floor."""
+        return self.reg_covar if self.reg_covar_sphere is None else self.reg_covar_sphere
+
+    def _floor(self, manifold: ProductManifold) -> np.ndarray:
+        """(tangent_dim,) the covariance floor: reg_covar on the Euclidean coordinates,
+        ``_sphere_floor()`` on the S^3 ones."""
+        floor = np.full(manifold.tangent_dim, float(self.reg_covar))
+        floor[manifold.sphere_tangent_index.ravel()] = self._sphere_floor()
+        return floor
+
     def _m_step(self, X, manifold, resp, old_means=None) -> tuple:
         """Plain M step: weights N_k/N, weighted Karcher means (warm-started at the previous
-        means), Sigma = S + reg I from the tangents at the final means.
+        means), Sigma = S + diag(floor) from the tangents at the final means.
         Returns (weights, means, cov, prec_chol, tangents, scatter)."""
         nk = resp.sum(0) + 10 * np.finfo(float).eps
         means, tangents = manifold.karcher_means(X, resp.T, init=old_means, tol=KARCHER_TOL)
         scatter = self._scatter(tangents, resp, nk)
-        cov = scatter + self.reg_covar * np.eye(manifold.tangent_dim)
+        cov = scatter + np.diag(self._floor(manifold))
         return nk / len(X), means, cov, _precision_cholesky(cov), tangents, scatter
 
-    def _safe_m_step(self, resp, plain: tuple, old: tuple) -> tuple:
+    def _safe_m_step(self, manifold, resp, plain: tuple, old: tuple) -> tuple:
         """Generalised-EM M step, used when the plain one lowered the log-likelihood.
 
         On curved factors the Karcher mean only approximately maximises the expected
-        log-likelihood when Sigma is very anisotropic, and S + reg I is not its exact
+        log-likelihood when Sigma is very anisotropic, and S + floor is not its exact
         maximiser either. Each component takes the best, by its expected complete-data
-        log-likelihood under the new responsibilities, of (Karcher mean, S + reg I),
-        (previous mean, S + reg I) and its previous parameters; the expected log-likelihood
+        log-likelihood under the new responsibilities, of (Karcher mean, S + floor),
+        (previous mean, S + floor) and its previous parameters; the expected log-likelihood
         cannot decrease, hence neither can the log-likelihood."""
         weights, means, cov, prec_chol, tangents, scatter = (a.copy() for a in plain)
         old_means, old_tangents, old_cov, old_prec = old
         nk = resp.sum(0) + 10 * np.finfo(float).eps
         q = self._expected_log_lik(scatter, prec_chol)
         scatter_o = self._scatter(old_tangents, resp, nk)
-        cov_o = scatter_o + self.reg_covar * np.eye(scatter.shape[-1])
+        cov_o = scatter_o + np.diag(self._floor(manifold))
         prec_o = _precision_cholesky(cov_o)
         q_o = self._expected_log_lik(scatter_o, prec_o)
         q_prev = self._expected_log_lik(scatter_o, old_prec)
@@ -266,7 +282,8 @@ class RiemannianGMM:
             new = self._m_step(X, manifold, resp, params[1])
             new_log_resp, new_ll = e_step(new)
             if new_ll < ll:
-                new = self._safe_m_step(resp, new, (params[1], params[4], params[2], params[3]))
+                new = self._safe_m_step(manifold, resp, new,
+                                        (params[1], params[4], params[2], params[3]))
                 new_log_resp, new_ll = e_step(new)
             params, log_resp = new, new_log_resp
             history.append(new_ll)
@@ -340,7 +357,7 @@ class RiemannianGMM:
             "bic": np.array(self.bic_),
             "hyper": np.array([-1 if self.n_components is None else self.n_components,
                                self.max_components, self.reg_covar, self.tol, self.max_iter,
-                               self.random_state], dtype=float),
+                               self.random_state, self._sphere_floor()], dtype=float),
         }
 
     @classmethod
@@ -383,7 +400,8 @@ class RiemannianGMM:
             ("means", means.shape == (k, a), f"must be ({k}, {a})"),
             ("covariances", cov.shape == (k, t, t) and np.allclose(cov, np.swapaxes(cov, 1, 2)),
              f"must be {k} symmetric {t} x {t} matrices"),
-            ("hyper", hyper.shape == (6,), "must hold 6 numbers"),
+            ("hyper", hyper.shape == (7,) and hyper[2] > 0 and hyper[6] > 0,
+             "must hold 7 numbers, the covariance floors positive"),
         ]
         for key, ok, what in checks:
             if not ok:
@@ -398,9 +416,9 @@ class RiemannianGMM:
         except np.linalg.LinAlgError:
             raise ModelError(source, "a covariance is not positive definite",
                              where="key 'covariances'") from None
-        n_comp, max_comp, reg, tol, max_iter, seed = hyper.tolist()
+        n_comp, max_comp, reg, tol, max_iter, seed, reg_sphere = hyper.tolist()
         gmm = cls(None if n_comp < 0 else int(n_comp), int(max_comp), reg, tol, int(max_iter),
-                  int(seed))
+                  int(seed), reg_sphere)
         gmm.manifold_ = stored
         gmm.n_components_ = k
         gmm.weights_ = weights

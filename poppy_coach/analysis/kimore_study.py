@@ -127,11 +127,14 @@ def middle(items: list, n: int) -> list:
 
 def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict[str, str],
                    clinical: dict[str, float], per_expert: int = 3,
-                   positions_only: bool = False) -> tuple[ExerciseResult, ExerciseModel]:
+                   positions_only: bool = False, live: bool = True,
+                   **hyper) -> tuple[ExerciseResult, ExerciseModel]:
     """One exercise: ``recordings`` and ``groups`` by subject, ``clinical`` TS by subject;
     the model learns from ``per_expert`` middle repetitions of each expert. With
     ``positions_only``, the other subjects are scored on their joint positions only (their
-    orientations derived, as from a camera), cut into the same repetitions."""
+    orientations derived, as from a camera), cut into the same repetitions; ``live``: also
+    streamed through the live assessor (NaN otherwise); ``hyper``:
+    ``ExerciseModel.fit_report``'s hyper-parameters."""
     experts = [s for s in recordings if groups[s] == EXPERT]
     if len(experts) < 2:
         raise ValueError(f"{exercise}: {len(experts)} Expert recordings, at least 2 needed")
@@ -142,7 +145,7 @@ def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict
         demos += reps
         who += [s] * len(reps)
     # Calibrated leave one expert out: the held-out scores are those of a person unseen.
-    model = ExerciseModel.fit(exercise, demos, subjects=who)
+    model = ExerciseModel.fit(exercise, demos, subjects=who, **hyper)
     result = ExerciseResult(exercise, len(demos))
     for subject, recording in recordings.items():
         if groups[subject] == EXPERT:
@@ -152,7 +155,7 @@ def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict
             reps = [with_derived_orientations(r) for r in reps]
             recording = with_derived_orientations(recording)
         offline = [model.percent(model.score(r)[1])["global"] for r in reps]
-        live = live_scores(model, recording)
+        live = live_scores(model, recording) if live else []
         result.subjects.append(SubjectResult(
             subject, groups[subject], clinical.get(subject, float("nan")),
             float(np.mean(offline)) if offline else float("nan"),

@@ -219,6 +219,11 @@ class ProductManifold:
         """(J, 4) ambient columns of the S^3 factors: x[..., idx] is (..., J, 4)."""
         return self._s3_amb
 
+    @property
+    def sphere_tangent_index(self) -> np.ndarray:
+        """(J, 3) tangent coordinates of the S^3 factors."""
+        return self._s3_tan
+
     def signature(self) -> np.ndarray:
         """Int array describing the factors (Euclidean: its dim, Sphere3: -3), for files."""
         return np.array(

@@ -55,6 +55,16 @@ DEFAULT_COMPONENTS = 6
 # Kinect's noise (1 cm on a 20 cm spine = 0.05; 0.05^2 = 2.5e-3), so that no direction of
 # the pose space is trusted more precisely than the sensor can measure it.
 DEFAULT_REG_COVAR = 2.5e-3
+# The joint orientations' floor (S^3 tangent coordinates, radians^2; 0.4^2), so that they
+# weigh less than the positions in the likelihood. Kinect v2 measures a bone's direction well
+# (the canonical positions carry it) but estimates the twist about the bone poorly, and
+# differently from one person to the next. `scripts/compare_orientation_floor.py`
+# (docs/analysis.md): with the positions' floor, KIMORE's 19 other people ranked against the
+# clinicians' scores at rho +0.32 / +0.38 / +0.41; with this one +0.37 / +0.58 / +0.55, wider
+# floors (up to 10) within 0.06 of it; KERAAL's Table I AUCs unchanged, but from 0.64 up
+# CTK's weakest demo scores within 0.2 points of its strongest error. The orientations stay
+# in the model: GMR gives the ideal movement's, the error classifier reads their deviations.
+DEFAULT_ORIENTATION_REG_COVAR = 0.16
 DEFAULT_WINDOW_SECONDS = 0.5  # motion-value window W (10 frames of KERAAL's 20 Hz, 15 at 30 Hz)
 log = logging.getLogger(__name__)
 
@@ -114,6 +124,7 @@ class ExerciseModel:
                    errors: list[tuple[Recording, str, str]] = (),
                    n_components: int | None = DEFAULT_COMPONENTS,
                    reg_covar: float = DEFAULT_REG_COVAR,
+                   orientation_reg_covar: float = DEFAULT_ORIENTATION_REG_COVAR,
                    window_seconds: float = DEFAULT_WINDOW_SECONDS,
                    band: float = dtw.DEFAULT_BAND,
                    subjects: list[str] | None = None,
@@ -122,10 +133,12 @@ class ExerciseModel:
         """``fit``, also returning what the evaluation needs (held-out scores, features).
 
         n_components: GMM components (None: chosen by BIC, slower); reg_covar: covariance
-        regularisation; window_seconds: motion-value window; band: DTW band; subjects: the
-        person of each correct recording (None: one person), which sets the calibration's
-        folds (``calibration_folds``); allowance_spreads: the calibration's between-person
-        allowance (None: none for several people, ``ONE_PERSON_ALLOWANCE`` for one).
+        floor of time and the positions; orientation_reg_covar: the orientations'
+        (``DEFAULT_ORIENTATION_REG_COVAR``); window_seconds: motion-value window; band: DTW
+        band; subjects: the person of each correct recording (None: one person), which sets
+        the calibration's folds (``calibration_folds``); allowance_spreads: the
+        calibration's between-person allowance (None: none for several people,
+        ``ONE_PERSON_ALLOWANCE`` for one).
         """
         if len(correct) < 2:
             raise ValueError("at least two correct recordings are needed (calibration on "
@@ -140,7 +153,8 @@ class ExerciseModel:
         trimmed = [from_rest(x[s:]) for x, s in zip(demos, starts)]
         aligner = DemoAligner(trimmed, band)
         everyone = list(range(len(trimmed)))
-        core = fit_core(aligner, everyone, n_components, reg_covar)
+        regularisation = (reg_covar, orientation_reg_covar)
+        core = fit_core(aligner, everyone, n_components, regularisation)
         train = np.array([score_poses(core, x, 0, band).scores for x in trimmed])
         train_positions = np.array([score_poses(core, x, 0, band, True).scores for x in trimmed])
         folds = calibration_folds(len(trimmed), subjects)
@@ -157,7 +171,7 @@ class ExerciseModel:
         fold_cores = []
         for f, held in enumerate(folds):
             held_out = fit_core(aligner, [i for i in everyone if i not in held],
-                                n_components, reg_covar, init=core.gmm)
+                                n_components, regularisation, init=core.gmm)
             fold_cores.append(held_out)
             for k in held:
                 loo[k], fold_of[k] = score_poses(held_out, trimmed[k], 0, band), f
@@ -177,6 +191,7 @@ class ExerciseModel:
                     core.ideal_covariances, calibration, None, threshold, window_seconds,
                     segments, band,
                     meta={"n_components": int(core.gmm.n_components_), "reg_covar": reg_covar,
+                          "orientation_reg_covar": orientation_reg_covar,
                           "correct": [r.source for r in correct],
                           "subjects": sorted(set(subjects)) if subjects else [],
                           "calibration": ("leave one subject out" if n_people >= 2

@@ -28,9 +28,10 @@ if TYPE_CHECKING:
     from poppy_coach.analysis.model import ExerciseModel
 
 MODEL_FORMAT = "poppy-coach-exercise-model"
-# 4: the trunk relative to its rest posture (``rest_posture``); 3: calibration folds by
-# subject, motion agreement (another movement); 2: calibration over alignment pairs, open end.
-MODEL_VERSION = 4
+# 5: the orientations' own covariance floor (GMM layout 2); 4: the trunk relative to its
+# rest posture (``rest_posture``); 3: calibration folds by subject, motion agreement (another
+# movement); 2: calibration over alignment pairs, open end.
+MODEL_VERSION = 5
 # A shipped model (models/*.npz) is ~4 MB, ~7 MB unpacked: a header promising far more
 # than these limits is corrupt.
 MAX_ARRAY_BYTES = 256 * 2**20
