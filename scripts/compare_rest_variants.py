@@ -10,7 +10,9 @@ detected start), it prints the leave-one-subject-out detection AUC of every UI-P
 movement (as ``poppy-coach cross-subject``) and the KERAAL Table I detection AUC of every
 exercise (as ``poppy-coach evaluate``). Variants: none, trunk (SpineMid, Neck), kept
 (trunk and shoulders: the code's choice), arms (the arm joints but the shoulders), every
-(every feature joint).
+(every feature joint), and fading-0.25 / fading-0.5 (the kept joints, and each arm joint's
+rest taken out only near it: weighted by exp(-d^2 / 2 s^2), d its distance from its rest, s
+0.25 or 0.5 spine lengths, so that a raised arm keeps its place).
 """
 
 import csv
@@ -19,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis import rest_posture
+from poppy_coach.analysis import model, rest_posture
 from poppy_coach.analysis.cross_subject import Execution, leave_one_subject_out
 from poppy_coach.analysis.evaluation import evaluate_exercise
 from poppy_coach.analysis.features import FEATURE_JOINTS, JOINT_DIM
@@ -39,10 +41,28 @@ VARIANTS = {
 }
 
 
+FADING = {"fading-0.25": 0.25, "fading-0.5": 0.5}
+
+
 def columns(joints: tuple[Joint, ...]) -> np.ndarray:
     """Position columns of ``joints`` in a flat pose (as ``rest_posture.trunk_columns``)."""
     return np.array([FEATURE_JOINTS.index(j) * JOINT_DIM + 4 + c for j in joints
                      for c in range(3)], dtype=int)
+
+
+def fading_from_rest(scale: float):
+    """``rest_posture.from_rest`` with the arms' rest taken out near it only (``FADING``)."""
+    arms = columns(VARIANTS["arms"]).reshape(-1, 3)
+    trunk = rest_posture.trunk_columns()
+
+    def from_rest(poses: np.ndarray, start: int = 0) -> np.ndarray:
+        rest = np.median(poses[start:start + rest_posture.REST_FRAMES], axis=0)
+        out = np.array(poses, dtype=float)
+        out[:, trunk] -= rest[trunk]
+        distance = np.linalg.norm(poses[:, arms] - rest[arms], axis=2)
+        out[:, arms] -= np.exp(-0.5 * (distance / scale) ** 2)[:, :, None] * rest[arms]
+        return out
+    return from_rest
 
 
 def uiprmd_aucs() -> list[str]:
@@ -72,11 +92,16 @@ def keraal_aucs() -> list[str]:
 
 
 def main() -> None:
-    names = sys.argv[1].split(",") if len(sys.argv) > 1 else list(VARIANTS)
+    names = sys.argv[1].split(",") if len(sys.argv) > 1 else list(VARIANTS) + list(FADING)
+    kept_from_rest, kept_columns = model.from_rest, rest_posture.trunk_columns
     for name in names:
-        chosen = columns(VARIANTS[name])
-        # from_rest reads the module's trunk_columns at each call.
-        rest_posture.trunk_columns = lambda chosen=chosen: chosen
+        model.from_rest, rest_posture.trunk_columns = kept_from_rest, kept_columns
+        if name in FADING:
+            model.from_rest = fading_from_rest(FADING[name])
+        else:
+            chosen = columns(VARIANTS[name])
+            # from_rest reads the module's trunk_columns at each call.
+            rest_posture.trunk_columns = lambda chosen=chosen: chosen
         print(f"{name}: UI-PRMD {', '.join(uiprmd_aucs())}; KERAAL {', '.join(keraal_aucs())}",
               flush=True)
 
