@@ -189,6 +189,35 @@ def test_body_part_at_fault_has_the_lowest_arm_score_in_most_cases(evaluated):
     assert hits > cases / 2, (evaluated.exercise, hits, cases)
 
 
+def test_no_advice_names_an_arm_that_scores_better_than_the_other(evaluated):
+    """Table I's labels follow ``assessment.recognise_error``: an arm named by the error
+    label scores no better than the other arm (else "unknown"), on every recording."""
+    for row in evaluated.rows:
+        part = row.predicted.partition(":")[2]
+        if part in ("left_arm", "right_arm"):
+            other = "right_arm" if part == "left_arm" else "left_arm"
+            assert row.body_parts[part] <= row.body_parts[other], (evaluated.exercise, row)
+
+
+def test_arm_advice_the_scores_contradict_is_unknown(small):
+    """``recognise_error`` on a real left-arm error: the left-arm advice with the model's
+    own scores; "unknown" (no advice) when the right arm scored lower instead."""
+    from poppy_coach.analysis.advice import default_advice
+    from poppy_coach.analysis.assessment import recognise_error
+    from poppy_coach.analysis.classifier import UNKNOWN
+
+    (model, _), _, _ = small
+    recording = read_recording(KERAAL_COPIES / "G3-CTK-E1B1-0.txt.gz")
+    poses, scored = model.score(recording)
+    percents = model.percent(scored)
+    assert percents["left_arm"] < percents["right_arm"]
+    report = recognise_error(model, poses, scored, default_advice(), "en", percents)
+    assert (report.label, report.body_part) == ("E1", "left_arm") and report.advice
+    swapped = dict(percents, left_arm=percents["right_arm"], right_arm=percents["left_arm"])
+    report = recognise_error(model, poses, scored, default_advice(), "en", swapped)
+    assert report.label == UNKNOWN and report.advice is None
+
+
 def test_positions_only_evaluation_scores_every_recording_on_positions(small):
     """``evaluate --positions-only``: the demos calibrated on their position scores and the
     erroneous recordings scored on positions (derived orientations), the two apart."""

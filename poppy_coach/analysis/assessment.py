@@ -103,22 +103,35 @@ def segment_scores(model: ExerciseModel, scored: Scored) -> list[SegmentScore]:
     return out
 
 
+_OTHER_ARM = {"left_arm": "right_arm", "right_arm": "left_arm"}
+
+
+def advice_matches_scores(body_part: str, percents: dict[str, float]) -> bool:
+    """Advice on one arm agrees with the body-part scores the therapist reads: that arm
+    scores no better than the other (on KERAAL the faulty arm scores lower in every
+    single-arm error, docs/table1.md). Other body parts are not checked."""
+    other = _OTHER_ARM.get(body_part)
+    return other is None or percents[body_part] <= percents[other]
+
+
 def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
                     advice: AdviceBook, language: str,
-                    global_score: float | None = None) -> ErrorReport | None:
+                    percents: dict[str, float] | None = None) -> ErrorReport | None:
     """The classifier's verdict: None when it sees a correct execution, when the execution
     is another movement than the exercise (``Scored.recognised``), when the execution
     scores as well as the worst held-out expert demo (``calibration.pass_score``: no advice
     for an expert-like execution), when the model has no classifier, or when the recording
-    was scored on positions only (derived orientations). ``global_score``: the caller's
-    ``model.percent(scored)["global"]``, if it has it already."""
+    was scored on positions only (derived orientations). An error on an arm that scores
+    better than the other arm is "unknown" (``advice_matches_scores``): no advice that the
+    scores contradict. ``percents``: the caller's ``model.percent(scored)``, if it has it
+    already."""
     if model.classifier is None or scored.positions_only or not scored.recognised:
         # The classifier reads orientations too (none for derived ones), and knows only
         # this exercise's errors (none for another movement).
         return None
-    if global_score is None:
-        global_score = model.percent(scored)["global"]
-    if global_score >= model.calibration_for(scored).pass_score:
+    if percents is None:
+        percents = model.percent(scored)
+    if percents["global"] >= model.calibration_for(scored).pass_score:
         return None
     prediction = model.classifier.predict(model.deviation_features(poses, scored))
     if prediction.label == CORRECT:
@@ -126,6 +139,8 @@ def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
     if prediction.label == UNKNOWN:
         return ErrorReport(UNKNOWN, None, prediction.confidence, None)
     error, part = split_label(prediction.label)
+    if not advice_matches_scores(part, percents):
+        return ErrorReport(UNKNOWN, None, prediction.confidence, None)
     return ErrorReport(error, part, prediction.confidence,
                        advice.sentence(model.exercise, error, part, language))
 
@@ -136,7 +151,7 @@ def assess(model: ExerciseModel, recording: Recording, language: str = "en",
     poses, scored = model.score(recording)
     percent = model.percent(scored)
     error = recognise_error(model, poses, scored, advice or default_advice(), language,
-                            percent["global"])
+                            percent)
     return Assessment(recording.source, model.exercise, percent["global"],
                       {p: percent[p] for p in BODY_PART_NAMES}, segment_scores(model, scored),
                       error, scored.start, recording.n_frames, scored.recognised,

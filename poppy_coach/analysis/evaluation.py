@@ -22,7 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier
+from poppy_coach.analysis.assessment import advice_matches_scores
+from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier, split_label
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.calibration import calibration_from, level_percents
 from poppy_coach.analysis.model import ExerciseModel
@@ -106,9 +107,11 @@ class ExerciseResult:
 
 
 def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
-                    x: np.ndarray, passed: bool) -> tuple[str, float]:
-    """Label of recording k by a classifier fitted without it; "correct" when its score
-    passed (as ``assessment.recognise_error`` does)."""
+                    x: np.ndarray, percents: dict[str, float], passed: bool
+                    ) -> tuple[str, float]:
+    """Label of recording k by a classifier fitted without it, as
+    ``assessment.recognise_error`` gives it: "correct" when its score passed, "unknown"
+    when it names an arm its ``percents`` contradict (``advice_matches_scores``)."""
     if passed:
         return CORRECT, 1.0
     keep = [i for i in range(len(labels)) if i != k]
@@ -116,6 +119,9 @@ def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
         return UNKNOWN, 0.0
     clf = ErrorClassifier().fit(np.array([features[i] for i in keep]), [labels[i] for i in keep])
     p = clf.predict(x)
+    if p.label not in (CORRECT, UNKNOWN) and not advice_matches_scores(split_label(p.label)[1],
+                                                                        percents):
+        return UNKNOWN, p.confidence
     return p.label, p.confidence
 
 
@@ -151,7 +157,7 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
         fold = folds[report.fold_of[k]]
         pct = level_percents(fold, loo[k])
         predicted, confidence = _held_out_label(features, labels, n_err + k,
-                                                report.loo_features[k],
+                                                report.loo_features[k], pct,
                                                 pct["global"] >= fold.pass_score)
         rows.append(Row(name, "correct", "", "", pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
@@ -164,7 +170,7 @@ def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],
         pct = {lv: float(np.mean([p[lv] for p in per_fold])) for lv in LEVELS}
         passed = np.mean([p["global"] >= cal.pass_score for p, cal in zip(per_fold, folds)])
         predicted, confidence = _held_out_label(features, labels, k, report.error_features[k],
-                                                passed > 0.5)
+                                                pct, passed > 0.5)
         rows.append(Row(name, "error", error, part, pct["global"],
                         {p: pct[p] for p in BODY_PART_NAMES}, predicted, confidence))
     worst_by_fold = np.max(fold_scores, axis=0) if fold_scores else np.full(n_folds, -np.inf)
