@@ -150,3 +150,45 @@ def test_a_model_of_one_person_scores_the_others_lower_than_that_persons_repetit
     out = _cli("cross-subject", "--one-person", "--index", str(SMALL / "index.csv"))
     assert out.returncode == 0, out.stderr
     assert "median over 3 one-person models" in out.stdout
+
+
+def test_one_person_models_judge_every_other_persons_executions():
+    """``cross-subject --one-person`` also prints how models learned from one person alone
+    (with the allowance, as ``learn`` gives a therapist teaching alone) judge the others:
+    every execution scored by the model of each other person, never by its own person's."""
+    from poppy_coach.analysis.cross_subject import one_person_judgements
+
+    executions = _executions(SMALL)
+    judged = one_person_judgements("m07", executions)
+    people = sorted({e.subject for e in executions})
+    assert len(judged.scores) == len(executions) * (len(people) - 1)
+    assert all(sum(s.name == e.name for s in judged.scores) == len(people) - 1
+               for e in executions)
+    out = _cli("cross-subject", "--one-person", "--index", str(SMALL / "index.csv"))
+    assert "one-person models (with the allowance, as learn) judging the others" in out.stdout
+
+
+def test_the_matching_allowance_brings_the_others_median_score_to_the_target():
+    """``matching_allowance`` (printed by ``cross-subject --one-person``): the allowance at
+    which the median global score of other people's correct executions is the target."""
+    from dataclasses import replace
+
+    from poppy_coach.analysis.calibration import level_percents
+    from poppy_coach.analysis.cross_subject import matching_allowance
+
+    executions = _executions(SMALL)
+    own = [e.recording for e in executions if e.correct and e.subject == "s01"]
+    others = [e.recording for e in executions if e.correct and e.subject != "s01"]
+    model = ExerciseModel.fit("m07", own, allowance_spreads=0.0)
+    scored = [model.score(r)[1] for r in others]
+    calibration = model.calibration_for(scored[0])
+
+    def median_at(spreads: float) -> float:
+        shifted = replace(calibration, allowance=spreads * calibration.spread)
+        return float(np.median([level_percents(shifted, s)["global"] for s in scored]))
+
+    target = median_at(0.0) + 10.0
+    spreads = matching_allowance(calibration, scored, target)
+    assert 0.0 < spreads < 30.0
+    assert median_at(spreads) == pytest.approx(target, abs=1.0)
+    assert matching_allowance(calibration, scored, median_at(0.0) - 1.0) == 0.0

@@ -12,12 +12,14 @@ from poppy_coach.analysis.scoring import LEVELS, Scored
 
 TAIL_QUANTILE = 0.05  # below the experts' 5th percentile frame, the score decays smoothly
 
-# How much lower, in the experts' own spreads (``Calibration.spread``), a correct execution
-# by someone else scores than a held-out repetition of the one person a model was learned
-# from: the median over UI-PRMD's movements and people, printed by
-# `poppy-coach cross-subject --one-person --index ../shared/data/uiprmd/index.csv`
+# How much lower, in the experts' own spreads (``Calibration.spread``), the median pair of a
+# correct execution by someone else scores than that of a held-out repetition of the one
+# person a model was learned from: the median over UI-PRMD's movements and people, printed
+# by `poppy-coach cross-subject --one-person --index ../shared/data/uiprmd/index.csv`
 # (docs/analysis.md). A model learned from one person grants it to every pair, so that its
-# tolerance is that of a new person, not of the demonstrator repeating himself.
+# tolerance is nearer that of a new person than of the demonstrator repeating himself (a
+# stranger's correct execution still scores lower, median 55 % against 75 %: larger
+# allowances raise the errors too and rank worse, the same command with --allowance).
 ONE_PERSON_ALLOWANCE = 2.3
 
 

@@ -12,13 +12,14 @@ Pure computation: the caller reads the recordings (``poppy-coach cross-subject``
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from poppy_coach.analysis.calibration import Calibration, level_percents
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.analysis.scoring import LEVELS
+from poppy_coach.analysis.scoring import LEVELS, Scored
 from poppy_coach.skeleton.recording import Recording
 
 log = logging.getLogger(__name__)
@@ -110,28 +111,52 @@ def leave_one_subject_out(exercise: str, executions: list[Execution],
     return result
 
 
+def one_person_judgements(exercise: str, executions: list[Execution],
+                          allowance_spreads: float | None = None) -> MovementResult:
+    """Learn from each person with at least two correct executions alone, as ``learn`` does
+    for a therapist teaching alone (the one-person allowance, or ``allowance_spreads``), and
+    score every other person's executions, correct and erroneous: how a one-person model
+    judges people it never saw. Each score's ``subject`` is the person scored."""
+    result = MovementResult(exercise)
+    for teacher in sorted({e.subject for e in executions}):
+        own = [e.recording for e in executions if e.correct and e.subject == teacher]
+        if len(own) < 2:
+            continue
+        model = ExerciseModel.fit(exercise, own, allowance_spreads=allowance_spreads)
+        for e in (e for e in executions if e.subject != teacher):
+            _, scored = model.score(e.recording)
+            percent = model.percent(scored)
+            result.scores.append(HeldOutScore(
+                e.name, e.subject, e.correct, percent["global"],
+                {p: percent[p] for p in BODY_PART_NAMES}, scored.coverage))
+    return result
+
+
 @dataclass(frozen=True)
 class OnePersonShift:
     """A model learned from one person, ``subject``: how much lower other people's correct
-    executions score than that person's held-out repetitions (median pair log-likelihood of
-    each body part, in the calibration's spreads; the median over the parts)."""
+    executions score than that person's held-out repetitions (``spreads``: median pair
+    log-likelihood of each body part, in the calibration's spreads, the median over the
+    parts), and the allowance that would make their median global score that of the
+    person's own held-out repetitions (``matching_spreads``, ``matching_allowance``)."""
 
     exercise: str
     subject: str
     spreads: float
+    matching_spreads: float
 
 
 def one_person_shifts(exercise: str, executions: list[Execution]) -> list[OnePersonShift]:
-    """For each person with at least two correct executions, learn from them alone and
-    measure the between-person shift (the measurement behind
-    ``calibration.ONE_PERSON_ALLOWANCE``; the model is learned without any allowance)."""
+    """For each person with at least two correct executions, learn from them alone (without
+    any allowance) and measure the between-person shift: the measurement behind
+    ``calibration.ONE_PERSON_ALLOWANCE``."""
     out = []
     for subject in sorted({e.subject for e in executions}):
         own = [e.recording for e in executions if e.correct and e.subject == subject]
         others = [e.recording for e in executions if e.correct and e.subject != subject]
         if len(own) < 2 or not others:
             continue
-        model = ExerciseModel.fit(exercise, own, allowance_spreads=0.0)
+        model, report = ExerciseModel.fit_report(exercise, own, allowance_spreads=0.0)
         scored = [model.score(r)[1] for r in others]
         calibration = model.calibration_for(scored[0])
         unseen = np.concatenate([s.pair_scores for s in scored])
@@ -139,7 +164,30 @@ def one_person_shifts(exercise: str, executions: list[Execution]) -> list[OnePer
         parts = [LEVELS.index(p) for p in BODY_PART_NAMES]
         shift = (np.median(calibration.loo_pairs[:, parts], axis=0)
                  - np.median(unseen[:, parts], axis=0)) / calibration.spread[parts]
-        out.append(OnePersonShift(exercise, subject, float(np.median(shift))))
+        held_out = report.loo_positions if scored[0].positions_only else report.loo
+        target = float(np.median([level_percents(calibration, s)["global"] for s in held_out]))
+        out.append(OnePersonShift(exercise, subject, float(np.median(shift)),
+                                  matching_allowance(calibration, scored, target)))
         log.info("%s learned from %s alone: others' correct executions %.1f spreads lower",
                  exercise, subject, out[-1].spreads)
     return out
+
+
+def matching_allowance(calibration: Calibration, scored: list[Scored], target: float,
+                       most: float = 30.0) -> float:
+    """The allowance, in ``calibration``'s spreads, at which the median global score of
+    ``scored`` is ``target`` (bisection: the scores grow with the allowance); ``most`` if
+    even that leaves them below."""
+    def median_at(spreads: float) -> float:
+        shifted = replace(calibration, allowance=spreads * calibration.spread)
+        return float(np.median([level_percents(shifted, s)["global"] for s in scored]))
+
+    low, high = 0.0, most
+    if median_at(low) >= target:
+        return low
+    if median_at(high) < target:
+        return high
+    while high - low > 0.01:
+        middle = (low + high) / 2
+        low, high = (middle, high) if median_at(middle) < target else (low, middle)
+    return (low + high) / 2

@@ -79,7 +79,11 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="one JSON object per movement")
     p.add_argument("--one-person", action="store_true",
                    help="instead: learn from each person alone and print how much lower "
-                        "the others' correct executions score (the one-person allowance)")
+                        "the others' correct executions score (the one-person allowance), "
+                        "and how such models, with the allowance, judge the others")
+    p.add_argument("--allowance", type=float, metavar="SPREADS",
+                   help="with --one-person: judge the others with this allowance instead of "
+                        "the model's (ONE_PERSON_ALLOWANCE)")
     p.set_defaults(run=_cross_subject)
 
 
@@ -262,13 +266,15 @@ def _cross_subject(args: argparse.Namespace) -> int:
     import numpy as np
 
     from poppy_coach.analysis.cross_subject import (Execution, leave_one_subject_out,
-                                                    one_person_shifts)
+                                                    one_person_judgements, one_person_shifts)
 
+    if args.allowance is not None and not args.one_person:
+        raise InputError(None, "--allowance applies to --one-person models")
     rows = index_rows(args.index, args.exercise)
     if "subject" not in rows[0]:
         raise InputError(args.index, "no subject column: cross-subject needs to know who "
                                      "performed each recording", where="row 1")
-    summary, shifts = [], []
+    summary, shifts, judgements = [], [], []
     for exercise, items in sorted(read_rows(rows).items()):
         executions = [Execution(Path(r["file"]).name, rec, r["subject"], r["label"] == "correct")
                       for r, rec in items]
@@ -277,7 +283,16 @@ def _cross_subject(args: argparse.Namespace) -> int:
             shifts += found
             print(f"{exercise}: learned from one person, the others' correct executions score "
                   + ", ".join(f"{s.spreads:.1f} ({s.subject})" for s in found)
-                  + " spreads lower than the person's own held-out repetitions", flush=True)
+                  + " spreads lower than the person's own held-out repetitions; their median "
+                  "global score is the person's own with an allowance of "
+                  + ", ".join(f"{s.matching_spreads:.1f}" for s in found) + " spreads",
+                  flush=True)
+            judged = one_person_judgements(exercise, executions, args.allowance)
+            judgements.append(judged)
+            print(f"{exercise}: one-person models (with the allowance, as learn) judging the "
+                  f"others: detection AUC {judged.auc:.2f}; median score of their correct "
+                  f"executions {judged.median_correct:.1f} %, erroneous "
+                  f"{judged.median_error:.1f} %", flush=True)
             continue
         started = time.perf_counter()
         try:
@@ -307,7 +322,11 @@ def _cross_subject(args: argparse.Namespace) -> int:
               flush=True)
     if shifts:
         print(f"median over {len(shifts)} one-person models: "
-              f"{np.median([s.spreads for s in shifts]):.2f} spreads")
+              f"{np.median([s.spreads for s in shifts]):.2f} spreads (matching the median "
+              f"scores: {np.median([s.matching_spreads for s in shifts]):.2f}); judging the "
+              f"others: "
+              f"mean detection AUC {np.mean([r.auc for r in judgements]):.2f}, median correct "
+              f"score {np.mean([r.median_correct for r in judgements]):.1f} %")
     if not args.json and len(summary) > 1:
         print(f"mean over {len(summary)} movements: detection AUC "
               f"{np.mean([r.auc for r in summary]):.2f}; median correct score "
