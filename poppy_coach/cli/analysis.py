@@ -324,9 +324,8 @@ def _cross_subject(args: argparse.Namespace) -> int:
         print(f"median over {len(shifts)} one-person models: "
               f"{np.median([s.spreads for s in shifts]):.2f} spreads (matching the median "
               f"scores: {np.median([s.matching_spreads for s in shifts]):.2f}); judging the "
-              f"others: "
-              f"mean detection AUC {np.mean([r.auc for r in judgements]):.2f}, median correct "
-              f"score {np.mean([r.median_correct for r in judgements]):.1f} %")
+              f"others: mean detection AUC {np.mean([r.auc for r in judgements]):.2f}, "
+              f"median correct score {np.mean([r.median_correct for r in judgements]):.1f} %")
     if not args.json and len(summary) > 1:
         print(f"mean over {len(summary)} movements: detection AUC "
               f"{np.mean([r.auc for r in summary]):.2f}; median correct score "
