@@ -147,9 +147,12 @@ def test_a_model_of_one_person_scores_the_others_lower_than_that_persons_repetit
     shifts = one_person_shifts("m07", _executions(SMALL))
     assert [s.subject for s in shifts] == ["s01", "s02", "s03"]
     assert all(s.spreads > 0 for s in shifts), shifts
+    assert all(s.spreads == pytest.approx(np.median(list(s.part_spreads.values())))
+               for s in shifts)
     out = _cli("cross-subject", "--one-person", "--index", str(SMALL / "index.csv"))
     assert out.returncode == 0, out.stderr
     assert "median over 3 one-person models" in out.stdout
+    assert "median shift of each body part: left_arm" in out.stdout
 
 
 def test_one_person_models_judge_every_other_persons_executions():

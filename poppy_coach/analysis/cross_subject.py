@@ -144,6 +144,7 @@ class OnePersonShift:
     subject: str
     spreads: float
     matching_spreads: float
+    part_spreads: dict[str, float]  # the shift of each body part (``spreads``: their median)
 
 
 def one_person_shifts(exercise: str, executions: list[Execution]) -> list[OnePersonShift]:
@@ -167,7 +168,8 @@ def one_person_shifts(exercise: str, executions: list[Execution]) -> list[OnePer
         held_out = report.loo_positions if scored[0].positions_only else report.loo
         target = float(np.median([level_percents(calibration, s)["global"] for s in held_out]))
         out.append(OnePersonShift(exercise, subject, float(np.median(shift)),
-                                  matching_allowance(calibration, scored, target)))
+                                  matching_allowance(calibration, scored, target),
+                                  dict(zip(BODY_PART_NAMES, shift.tolist()))))
         log.info("%s learned from %s alone: others' correct executions %.1f spreads lower",
                  exercise, subject, out[-1].spreads)
     return out

@@ -326,6 +326,9 @@ def _cross_subject(args: argparse.Namespace) -> int:
               f"scores: {np.median([s.matching_spreads for s in shifts]):.2f}); judging the "
               f"others: mean detection AUC {np.mean([r.auc for r in judgements]):.2f}, "
               f"median correct score {np.mean([r.median_correct for r in judgements]):.1f} %")
+        print("median shift of each body part: " + ", ".join(
+            f"{p} {np.median([s.part_spreads[p] for s in shifts]):.2f}"
+            for p in shifts[0].part_spreads) + " spreads")
     if not args.json and len(summary) > 1:
         print(f"mean over {len(summary)} movements: detection AUC "
               f"{np.mean([r.auc for r in summary]):.2f}; median correct score "
