@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from poppy_coach.analysis.assessment import assess
+from poppy_coach.analysis.evaluation import ARMS
 from poppy_coach.analysis.features import body_part_factors, pose_manifold, time_pose_manifold
 from poppy_coach.analysis.frame_geometry import BaseLog, FrameScorer, PoseDistances, WindowMean
 from poppy_coach.analysis.live import (LiveAssessor, RepetitionEnded, RepetitionStarted,
@@ -329,3 +330,29 @@ def test_another_exercise_streamed_live_is_not_recognised_and_not_advised(exerci
     assert found, "no repetition found in the other exercises' recordings"
     assert all(not e.recognised and e.error is None for e in found), \
         [(e.global_score, e.recognised, e.error) for e in found]
+
+
+@pytest.mark.parametrize("exercise", ["CTK", "RTK"])
+def test_live_advice_agrees_with_the_scores_it_reports_when_an_arm_is_occluded(exercise):
+    """The error of a repetition follows the scores it reports (occluded frames left out):
+    no advice at or above the pass score, none on an arm that scores better than the other.
+    Each single-arm error streamed with its faulty arm lost for 1.5 s mid-movement."""
+    model = model_for(exercise)
+    rows = [r for r in ROWS if r["exercise"] == exercise and r["body_part"] in ARMS]
+    advised = 0
+    for row in rows:
+        recording = read(row)
+        tracking = recording.tracking.copy()
+        tracking[60:90, [int(j) for j in BODY_PARTS[row["body_part"]]]] = Tracking.NOT_TRACKED
+        assessor = LiveAssessor(model)
+        for end in ended(stream(assessor, recording, tracking=tracking) + assessor.finish()):
+            assert end.occluded[row["body_part"]] > 0.05, row["file"]
+            if end.error is None:
+                continue
+            advised += 1
+            assert end.global_score < model.calibration.pass_score, (row["file"], end)
+            part = end.error["body_part"]
+            if part in ARMS:
+                other = ARMS[1 - ARMS.index(part)]
+                assert end.body_parts[part] <= end.body_parts[other], (row["file"], end)
+    assert advised > 0  # the check above met advice at all

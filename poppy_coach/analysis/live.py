@@ -504,7 +504,7 @@ class LiveAssessor:
         # The global percent is the parts' mean: the joint level's own is not needed here.
         percents = with_global_of_parts({lv: self._final_percent(rows, scored, n)
                                          for n, lv in enumerate(LEVELS) if lv != "global"})
-        error = self._error(poses, scored)
+        error = self._error(poses, scored, percents)
         last = len(rows) - 1  # a segment never reached is empty at the repetition's end
         segments = [{"index": n, "kind": seg.kind,
                      "start": float(self._times[rows[min(seg.start, last)]]),
@@ -525,10 +525,14 @@ class LiveAssessor:
         self._reset_repetition()
         return events
 
-    def _error(self, poses: np.ndarray, scored: Scored) -> dict | None:
+    def _error(self, poses: np.ndarray, scored: Scored,
+               percents: dict[str, float]) -> dict | None:
         """The model's classifier on the repetition's poses (``assessment.recognise_error``,
-        as offline), if it names an error confidently enough."""
-        report = recognise_error(self.model, poses, scored, self._advice, self.language)
+        as offline), if it names an error confidently enough. ``percents``: the scores the
+        repetition reports (occluded frames left out), which the advice must agree with:
+        the same as offline when nothing was occluded."""
+        report = recognise_error(self.model, poses, scored, self._advice, self.language,
+                                 percents)
         if report is None or report.label == UNKNOWN:
             return None
         if self.min_confidence is not None and report.confidence < self.min_confidence:
