@@ -195,3 +195,8 @@ def test_the_matching_allowance_brings_the_others_median_score_to_the_target():
     assert 0.0 < spreads < 30.0
     assert median_at(spreads) == pytest.approx(target, abs=1.0)
     assert matching_allowance(calibration, scored, median_at(0.0) - 1.0) == 0.0
+
+
+def test_an_allowance_without_one_person_models_is_refused():
+    out = _cli("cross-subject", "--allowance", "3", "--index", str(SMALL / "index.csv"))
+    assert out.returncode == 2 and "--allowance applies to --one-person models" in out.stderr
