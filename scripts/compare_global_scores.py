@@ -12,17 +12,17 @@ scores (what the model uses), their minimum and their geometric mean, and each b
 alone. REG_COVAR: the GMM's covariance regularisation (default the model's).
 """
 
-import csv
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from poppy_coach.analysis import calibration
-from poppy_coach.analysis.cross_subject import Execution, detection_auc, leave_one_subject_out
+from poppy_coach.analysis.cross_subject import (detection_auc, executions_of,
+                                                leave_one_subject_out)
 from poppy_coach.analysis.features import BODY_PART_NAMES
+from poppy_coach.cli.options import index_rows, read_rows
 from poppy_coach.paths import SHARED_DATA_DIR
-from poppy_coach.recordings import read_recording
 
 COMBINATIONS = {
     "joint": lambda s: s["global"],
@@ -37,17 +37,12 @@ COMBINATIONS = {
 def main() -> None:
     default = SHARED_DATA_DIR / "uiprmd" / "index.csv"
     index = Path(sys.argv[1]) if len(sys.argv) > 1 else default
-    rows = list(csv.DictReader(open(index)))
-    movements = (sys.argv[2].split(",") if len(sys.argv) > 2
-                 else sorted({r["exercise"] for r in rows}))
+    movements = sys.argv[2].split(",") if len(sys.argv) > 2 else None
     hyper = {"reg_covar": float(sys.argv[3])} if len(sys.argv) > 3 else {}
     # Keep every level as calibrated: "global" stays the joint log-likelihood's score.
     calibration.with_global_of_parts = dict
-    for movement in movements:
-        executions = [Execution(r["file"], read_recording(index.parent / r["file"]),
-                                r["subject"], r["label"] == "correct")
-                      for r in rows if r["exercise"] == movement]
-        result = leave_one_subject_out(movement, executions, **hyper)
+    for movement, items in sorted(read_rows(index_rows(index, movements)).items()):
+        result = leave_one_subject_out(movement, executions_of(items), **hyper)
         levels = [dict(s.body_parts, **{"global": s.global_score}) for s in result.scores]
         figures = []
         for name, combine in COMBINATIONS.items():

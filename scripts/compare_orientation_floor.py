@@ -14,33 +14,22 @@ For each floor, on the data sets named (default all three):
     movement (positions only there, so the floor changes only how EM groups the frames).
 """
 
-import csv
 import sys
-from pathlib import Path
 
-from poppy_coach.analysis.cross_subject import Execution, leave_one_subject_out
-from poppy_coach.analysis.evaluation import evaluate_exercise
+from poppy_coach.analysis.cross_subject import executions_of, leave_one_subject_out
+from poppy_coach.analysis.evaluation import evaluate_exercise, labelled
 from poppy_coach.analysis.kimore_study import study_exercise
+from poppy_coach.cli.live import kimore_exercise, kimore_tables
+from poppy_coach.cli.options import index_rows, read_rows
 from poppy_coach.paths import SHARED_DATA_DIR
-from poppy_coach.recordings import read_recording
-
-
-def rows_of(index: Path) -> list[dict[str, str]]:
-    with open(index, newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def kimore(floor: float) -> str:
     root = SHARED_DATA_DIR / "kimore"
-    index = rows_of(root / "index.csv")
-    scores = {r["subject"]: r for r in rows_of(root / "scores.csv")}
+    index, scores = kimore_tables(root)
     out = []
     for exercise in sorted({r["exercise"] for r in index}):
-        mine = [r for r in index if r["exercise"] == exercise]
-        recordings = {r["subject"]: read_recording(root / r["position"]) for r in mine}
-        groups = {r["subject"]: r["group"] for r in mine}
-        clinical = {s: float(scores.get(s, {}).get(f"TS_{exercise}") or "nan")
-                    for s in recordings}
+        recordings, groups, clinical = kimore_exercise(root, index, scores, exercise)
         result, _ = study_exercise(exercise, recordings, groups, clinical, live=False,
                                    orientation_reg_covar=floor)
         rho, p, n = result.spearman("offline")
@@ -49,16 +38,10 @@ def kimore(floor: float) -> str:
 
 
 def keraal(floor: float) -> str:
-    root = SHARED_DATA_DIR / "keraal"
-    index = rows_of(root / "index.csv")
     out = []
-    for exercise in sorted({r["exercise"] for r in index}):
-        mine = [r for r in index if r["exercise"] == exercise]
-        correct = [(Path(r["file"]).name, read_recording(root / r["file"]))
-                   for r in mine if r["label"] == "correct"]
-        errors = [(Path(r["file"]).name, read_recording(root / r["file"]), r["error"],
-                   r["body_part"]) for r in mine if r["label"] == "error"]
-        result = evaluate_exercise(exercise, correct, errors, orientation_reg_covar=floor)
+    for exercise, items in sorted(read_rows(index_rows(
+            SHARED_DATA_DIR / "keraal" / "index.csv", None)).items()):
+        result = evaluate_exercise(exercise, *labelled(items), orientation_reg_covar=floor)
         weakest = min(r.global_score for r in result.correct)
         strongest = max(r.global_score for r in result.erroneous)
         out.append(f"{exercise} {result.auc:.2f} ({weakest:.1f} / {strongest:.1f})")
@@ -66,14 +49,11 @@ def keraal(floor: float) -> str:
 
 
 def uiprmd(floor: float) -> str:
-    root = SHARED_DATA_DIR / "uiprmd"
-    index = rows_of(root / "index.csv")
     out = []
-    for movement in sorted({r["exercise"] for r in index}):
-        executions = [Execution(r["file"], read_recording(root / r["file"]), r["subject"],
-                                r["label"] == "correct")
-                      for r in index if r["exercise"] == movement]
-        result = leave_one_subject_out(movement, executions, orientation_reg_covar=floor)
+    for movement, items in sorted(read_rows(index_rows(
+            SHARED_DATA_DIR / "uiprmd" / "index.csv", None)).items()):
+        result = leave_one_subject_out(movement, executions_of(items),
+                                       orientation_reg_covar=floor)
         out.append(f"{movement} {result.auc:.2f}")
     return "UI-PRMD AUC " + ", ".join(out)
 

@@ -15,18 +15,16 @@ rest taken out only near it: weighted by exp(-d^2 / 2 s^2), d its distance from 
 0.25 or 0.5 spine lengths, so that a raised arm keeps its place).
 """
 
-import csv
 import sys
-from pathlib import Path
 
 import numpy as np
 
 from poppy_coach.analysis import model, rest_posture
-from poppy_coach.analysis.cross_subject import Execution, leave_one_subject_out
-from poppy_coach.analysis.evaluation import evaluate_exercise
+from poppy_coach.analysis.cross_subject import executions_of, leave_one_subject_out
+from poppy_coach.analysis.evaluation import evaluate_exercise, labelled
 from poppy_coach.analysis.features import FEATURE_JOINTS, JOINT_DIM
+from poppy_coach.cli.options import index_rows, read_rows
 from poppy_coach.paths import SHARED_DATA_DIR
-from poppy_coach.recordings import read_recording
 from poppy_coach.skeleton.joints import Joint
 
 TRUNK = (Joint.SpineMid, Joint.Neck)
@@ -66,29 +64,15 @@ def fading_from_rest(scale: float):
 
 
 def uiprmd_aucs() -> list[str]:
-    index = SHARED_DATA_DIR / "uiprmd" / "index.csv"
-    rows = list(csv.DictReader(open(index)))
-    out = []
-    for movement in sorted({r["exercise"] for r in rows}):
-        executions = [Execution(r["file"], read_recording(index.parent / r["file"]),
-                                r["subject"], r["label"] == "correct")
-                      for r in rows if r["exercise"] == movement]
-        out.append(f"{movement} {leave_one_subject_out(movement, executions).auc:.2f}")
-    return out
+    items = read_rows(index_rows(SHARED_DATA_DIR / "uiprmd" / "index.csv", None))
+    return [f"{movement} {leave_one_subject_out(movement, executions_of(rows)).auc:.2f}"
+            for movement, rows in sorted(items.items())]
 
 
 def keraal_aucs() -> list[str]:
-    index = SHARED_DATA_DIR / "keraal" / "index.csv"
-    rows = list(csv.DictReader(open(index)))
-    out = []
-    for exercise in sorted({r["exercise"] for r in rows}):
-        mine = [r for r in rows if r["exercise"] == exercise]
-        correct = [(Path(r["file"]).name, read_recording(index.parent / r["file"]))
-                   for r in mine if r["label"] == "correct"]
-        errors = [(Path(r["file"]).name, read_recording(index.parent / r["file"]), r["error"],
-                   r["body_part"]) for r in mine if r["label"] == "error"]
-        out.append(f"{exercise} {evaluate_exercise(exercise, correct, errors).auc:.2f}")
-    return out
+    items = read_rows(index_rows(SHARED_DATA_DIR / "keraal" / "index.csv", None))
+    return [f"{exercise} {evaluate_exercise(exercise, *labelled(rows)).auc:.2f}"
+            for exercise, rows in sorted(items.items())]
 
 
 def main() -> None:

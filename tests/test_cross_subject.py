@@ -13,6 +13,7 @@ import pytest
 
 from poppy_coach.analysis.cross_subject import (Execution, detection_auc,
                                                 leave_one_subject_out)
+from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.fitting import MAX_FOLDS, calibration_folds
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.paths import SHARED_DATA_DIR
@@ -138,36 +139,41 @@ def test_learn_says_whether_its_demonstrations_are_of_one_person(tmp_path):
     assert ExerciseModel.load(tmp_path / "CTK.npz").meta["allowance_spreads"] > 0
 
 
-def test_a_model_of_one_person_scores_the_others_lower_than_that_persons_repetitions():
+@pytest.fixture(scope="module")
+def one_person():
+    """The one-person study of tests/data's UI-PRMD copy, and ``--one-person``'s output."""
+    from poppy_coach.analysis.cross_subject import one_person_study
+
+    executions = _executions(SMALL)
+    out = _cli("cross-subject", "--one-person", "--index", str(SMALL / "index.csv"))
+    return executions, one_person_study("m07", executions), out
+
+
+def test_a_model_of_one_person_scores_the_others_lower_than_that_persons_repetitions(one_person):
     """The measurement behind the one-person allowance (``cross-subject --one-person``):
     learned from one person alone, the others' correct executions score below that
     person's own held-out repetitions."""
-    from poppy_coach.analysis.cross_subject import one_person_shifts
-
-    shifts = one_person_shifts("m07", _executions(SMALL))
+    _, study, out = one_person
+    shifts = study.shifts
     assert [s.subject for s in shifts] == ["s01", "s02", "s03"]
     assert all(s.spreads > 0 for s in shifts), shifts
-    assert all(s.spreads == pytest.approx(np.median(list(s.part_spreads.values())))
-               for s in shifts)
-    out = _cli("cross-subject", "--one-person", "--index", str(SMALL / "index.csv"))
+    assert all(set(s.part_spreads) == set(BODY_PART_NAMES) and s.matching_spreads >= 0
+               for s in shifts), shifts
     assert out.returncode == 0, out.stderr
     assert "median over 3 one-person models" in out.stdout
     assert "median shift of each body part: left_arm" in out.stdout
 
 
-def test_one_person_models_judge_every_other_persons_executions():
+def test_one_person_models_judge_every_other_persons_executions(one_person):
     """``cross-subject --one-person`` also prints how models learned from one person alone
     (with the allowance, as ``learn`` gives a therapist teaching alone) judge the others:
     every execution scored by the model of each other person, never by its own person's."""
-    from poppy_coach.analysis.cross_subject import one_person_judgements
-
-    executions = _executions(SMALL)
-    judged = one_person_judgements("m07", executions)
+    executions, study, out = one_person
+    judged = study.judged
     people = sorted({e.subject for e in executions})
     assert len(judged.scores) == len(executions) * (len(people) - 1)
     assert all(sum(s.name == e.name for s in judged.scores) == len(people) - 1
                for e in executions)
-    out = _cli("cross-subject", "--one-person", "--index", str(SMALL / "index.csv"))
     assert "one-person models (with the allowance, as learn) judging the others" in out.stdout
 
 

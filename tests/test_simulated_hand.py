@@ -63,6 +63,7 @@ def test_a_stop_mid_way_ends_the_recording_with_what_was_taught(robot, guide):
     with SimulatedHand(robot, guide, reach_seconds=0.0, pauses=[]) as hand:
         teacher.start()
         time.sleep(1.0 + guide.duration / 2)  # the lead-in, then half of the guide
+        assert not teacher.done  # still recording when the press comes
         move = teacher.stop()  # the therapist's second press
         assert hand.guided == 0
     assert teacher.done  # the press ended it (idle_stop is far off)

@@ -12,12 +12,16 @@ Pure computation: the caller reads the recordings (``poppy-coach cross-subject``
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from functools import partial
+from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.calibration import Calibration, level_percents
+from poppy_coach.analysis.calibration import ONE_PERSON_ALLOWANCE, Calibration, level_percents
 from poppy_coach.analysis.features import BODY_PART_NAMES
+from poppy_coach.analysis.fitting import FitReport
 from poppy_coach.analysis.model import ExerciseModel
 from poppy_coach.analysis.scoring import LEVELS, Scored
 from poppy_coach.skeleton.recording import Recording
@@ -43,6 +47,21 @@ class HeldOutScore:
     global_score: float
     body_parts: dict[str, float]
     coverage: float
+
+
+def executions_of(items: list[tuple[dict, Recording]]) -> list[Execution]:
+    """Index rows with their recordings (``cli.options.read_rows``) -> executions."""
+    return [Execution(Path(row["file"]).name, recording, row["subject"],
+                      row["label"] == "correct") for row, recording in items]
+
+
+def held_out_score(execution: Execution, scored: Scored,
+                   percent: Callable[[Scored], dict[str, float]]) -> HeldOutScore:
+    """``execution`` scored (``scored``, turned into percents by ``percent``)."""
+    levels = percent(scored)
+    return HeldOutScore(execution.name, execution.subject, execution.correct,
+                        levels["global"], {p: levels[p] for p in BODY_PART_NAMES},
+                        scored.coverage)
 
 
 def detection_auc(correct: np.ndarray, erroneous: np.ndarray) -> float:
@@ -97,38 +116,11 @@ def leave_one_subject_out(exercise: str, executions: list[Execution],
         train = [e for e in executions if e.correct and e.subject != held_out]
         model = ExerciseModel.fit(exercise, [e.recording for e in train],
                                   subjects=[e.subject for e in train], **hyper)
-        for e in executions:
-            if e.subject != held_out:
-                continue
-            _, scored = model.score(e.recording)
-            percent = model.percent(scored)
-            result.scores.append(HeldOutScore(
-                e.name, e.subject, e.correct, percent["global"],
-                {p: percent[p] for p in BODY_PART_NAMES}, scored.coverage))
+        result.scores += [held_out_score(e, model.score(e.recording)[1], model.percent)
+                          for e in executions if e.subject == held_out]
         log.info("%s without %s: correct %s, erroneous %s", exercise, held_out,
                  np.round(result._values(True, held_out), 0),
                  np.round(result._values(False, held_out), 0))
-    return result
-
-
-def one_person_judgements(exercise: str, executions: list[Execution],
-                          allowance_spreads: float | None = None) -> MovementResult:
-    """Learn from each person with at least two correct executions alone, as ``learn`` does
-    for a therapist teaching alone (the one-person allowance, or ``allowance_spreads``), and
-    score every other person's executions, correct and erroneous: how a one-person model
-    judges people it never saw. Each score's ``subject`` is the person scored."""
-    result = MovementResult(exercise)
-    for teacher in sorted({e.subject for e in executions}):
-        own = [e.recording for e in executions if e.correct and e.subject == teacher]
-        if len(own) < 2:
-            continue
-        model = ExerciseModel.fit(exercise, own, allowance_spreads=allowance_spreads)
-        for e in (e for e in executions if e.subject != teacher):
-            _, scored = model.score(e.recording)
-            percent = model.percent(scored)
-            result.scores.append(HeldOutScore(
-                e.name, e.subject, e.correct, percent["global"],
-                {p: percent[p] for p in BODY_PART_NAMES}, scored.coverage))
     return result
 
 
@@ -147,32 +139,58 @@ class OnePersonShift:
     part_spreads: dict[str, float]  # the shift of each body part (``spreads``: their median)
 
 
-def one_person_shifts(exercise: str, executions: list[Execution]) -> list[OnePersonShift]:
-    """For each person with at least two correct executions, learn from them alone (without
-    any allowance) and measure the between-person shift: the measurement behind
-    ``calibration.ONE_PERSON_ALLOWANCE``."""
-    out = []
+@dataclass
+class OnePersonStudy:
+    """Models learned from one person each: their between-person shifts (the measurement
+    behind ``calibration.ONE_PERSON_ALLOWANCE``) and how they judge the others (``judged``:
+    every other person's executions, correct and erroneous, scored with the allowance, as
+    ``learn`` does for a therapist teaching alone; each score's ``subject`` is the person
+    scored)."""
+
+    shifts: list[OnePersonShift]
+    judged: MovementResult
+
+
+def one_person_study(exercise: str, executions: list[Execution],
+                     allowance_spreads: float | None = None) -> OnePersonStudy:
+    """For each person with at least two correct executions, learn from them alone and
+    score everyone else once: the shift is measured without any allowance, the judgement
+    made with ``allowance_spreads`` (default ``ONE_PERSON_ALLOWANCE``, as ``learn``)."""
+    allowance = ONE_PERSON_ALLOWANCE if allowance_spreads is None else allowance_spreads
+    study = OnePersonStudy([], MovementResult(exercise))
     for subject in sorted({e.subject for e in executions}):
         own = [e.recording for e in executions if e.correct and e.subject == subject]
-        others = [e.recording for e in executions if e.correct and e.subject != subject]
+        others = [e for e in executions if e.subject != subject]
         if len(own) < 2 or not others:
             continue
         model, report = ExerciseModel.fit_report(exercise, own, allowance_spreads=0.0)
-        scored = [model.score(r)[1] for r in others]
+        scored = [model.score(e.recording)[1] for e in others]
         calibration = model.calibration_for(scored[0])
-        unseen = np.concatenate([s.pair_scores for s in scored])
-        # Per body part (the global score is their mean), then their median.
-        parts = [LEVELS.index(p) for p in BODY_PART_NAMES]
-        shift = (np.median(calibration.loo_pairs[:, parts], axis=0)
-                 - np.median(unseen[:, parts], axis=0)) / calibration.spread[parts]
-        held_out = report.loo_positions if scored[0].positions_only else report.loo
-        target = float(np.median([level_percents(calibration, s)["global"] for s in held_out]))
-        out.append(OnePersonShift(exercise, subject, float(np.median(shift)),
-                                  matching_allowance(calibration, scored, target),
-                                  dict(zip(BODY_PART_NAMES, shift.tolist()))))
-        log.info("%s learned from %s alone: others' correct executions %.1f spreads lower",
-                 exercise, subject, out[-1].spreads)
-    return out
+        # The allowance is the only difference between this model and ``learn``'s.
+        allowed = replace(calibration, allowance=allowance * calibration.spread)
+        study.judged.scores += [held_out_score(e, s, partial(level_percents, allowed))
+                                for e, s in zip(others, scored)]
+        correct = [s for e, s in zip(others, scored) if e.correct]
+        if correct:
+            study.shifts.append(_shift(exercise, subject, calibration, report, correct))
+    return study
+
+
+def _shift(exercise: str, subject: str, calibration: Calibration, report: FitReport,
+           correct: list[Scored]) -> OnePersonShift:
+    """The shift of the others' ``correct`` executions under a one-person model."""
+    unseen = np.concatenate([s.pair_scores for s in correct])
+    # Per body part (the global score is their mean), then their median.
+    parts = [LEVELS.index(p) for p in BODY_PART_NAMES]
+    shift = (np.median(calibration.loo_pairs[:, parts], axis=0)
+             - np.median(unseen[:, parts], axis=0)) / calibration.spread[parts]
+    held_out = report.loo_positions if correct[0].positions_only else report.loo
+    target = float(np.median([level_percents(calibration, s)["global"] for s in held_out]))
+    log.info("%s learned from %s alone: others' correct executions %.1f spreads lower",
+             exercise, subject, float(np.median(shift)))
+    return OnePersonShift(exercise, subject, float(np.median(shift)),
+                          matching_allowance(calibration, correct, target),
+                          dict(zip(BODY_PART_NAMES, shift.tolist())))
 
 
 def matching_allowance(calibration: Calibration, scored: list[Scored], target: float,

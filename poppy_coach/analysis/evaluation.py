@@ -19,11 +19,13 @@ from __future__ import annotations
 import csv
 import io
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from poppy_coach.analysis.assessment import advice_matches_scores
 from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier, split_label
+from poppy_coach.analysis.cross_subject import detection_auc
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.calibration import calibration_from, level_percents
 from poppy_coach.analysis.model import ExerciseModel
@@ -63,9 +65,8 @@ class ExerciseResult:
     @property
     def auc(self) -> float:
         """P(a correct recording scores above an erroneous one), ties counting half."""
-        c = np.array([r.global_score for r in self.correct])[:, None]
-        e = np.array([r.global_score for r in self.erroneous])[None, :]
-        return float(np.mean((c > e) + 0.5 * (c == e))) if c.size and e.size else float("nan")
+        return detection_auc([r.global_score for r in self.correct],
+                             [r.global_score for r in self.erroneous])
 
     @property
     def separated(self) -> bool:
@@ -104,6 +105,16 @@ class ExerciseResult:
     @property
     def classifier_accuracy(self) -> float:
         return float(np.mean([r.predicted == t for r, t in zip(self.rows, self._truth)]))
+
+
+def labelled(items: list[tuple[dict, Recording]]
+             ) -> tuple[list[tuple[str, Recording]], list[tuple[str, Recording, str, str]]]:
+    """Index rows with their recordings (``cli.options.read_rows``) -> ``evaluate_exercise``'s
+    ``correct`` and ``errors``."""
+    correct = [(Path(r["file"]).name, rec) for r, rec in items if r["label"] == "correct"]
+    errors = [(Path(r["file"]).name, rec, r["error"], r["body_part"])
+              for r, rec in items if r["label"] == "error"]
+    return correct, errors
 
 
 def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,

@@ -20,17 +20,14 @@ import numpy as np
 
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.manifold import Euclidean, ProductManifold, Sphere3
-from poppy_coach.skeleton.quaternion import left_matrix, qconj, qmul
+from poppy_coach.skeleton.quaternion import L_INDEX, L_SIGN, qconj, qmul
 
-# Quaternion products as matrices: a * b = L(a) b = R(b) a, with L(a)[i, k] = SIGN_L[i, k] *
-# a[INDEX[i, k]] and R(b)[i, k] = SIGN_R[i, k] * b[INDEX[i, k]], read off the quaternion
-# module's product (R(b)'s column k is e_k * b). _BlockProduct needs them as patterns: it fills
-# one block-diagonal matrix for all joints in place, so that a frame's products are one BLAS
-# call instead of a qmul per joint batch.
-_E = np.eye(4)
-_INDEX = np.abs(left_matrix(_E)).argmax(axis=0)  # a[INDEX[i, k]] is the only term of L(a)[i, k]
-_SIGN_L = left_matrix(np.ones(4))
-_SIGN_R = qmul(_E, np.ones(4)).T
+# Quaternion products as matrices: a * b = L(a) b = R(b) a, with L(a)[i, k] = L_SIGN[i, k] *
+# a[L_INDEX[i, k]] (the quaternion module's) and R(b)[i, k] = _SIGN_R[i, k] * b[L_INDEX[i, k]],
+# read off its product (R(b)'s column k is e_k * b). _BlockProduct needs them as patterns: it
+# fills one block-diagonal matrix for all joints in place, so that a frame's products are one
+# BLAS call instead of a qmul per joint batch.
+_SIGN_R = qmul(np.eye(4), np.ones(4)).T
 _CONJ = qconj(np.ones(4))
 
 
@@ -43,14 +40,14 @@ class _BlockProduct:
     """
 
     def __init__(self, n_joints: int, side: str, conjugate: bool = False):
-        sign = _SIGN_L if side == "left" else _SIGN_R
+        sign = L_SIGN if side == "left" else _SIGN_R
         j, i, k = np.meshgrid(np.arange(n_joints), np.arange(4), np.arange(4), indexing="ij")
         # M[4j + k, 4j + i] = P(q_j)[i, k]: the transpose of the block-diagonal product matrix.
         self._rows = (4 * j + k).ravel()
         self._cols = (4 * j + i).ravel()
-        self._src = (4 * j + _INDEX[i, k]).ravel()
+        self._src = (4 * j + L_INDEX[i, k]).ravel()
         # conjugate: the product with conj(q_j) instead, from q itself (one operation less).
-        self._sign = (sign[i, k] * (_CONJ[_INDEX[i, k]] if conjugate else 1.0)).ravel()
+        self._sign = (sign[i, k] * (_CONJ[L_INDEX[i, k]] if conjugate else 1.0)).ravel()
         self.matrix = np.zeros((4 * n_joints, 4 * n_joints))
 
     def set(self, q_flat: np.ndarray) -> np.ndarray:

@@ -238,16 +238,14 @@ def _evaluate(args: argparse.Namespace) -> int:
 
 
 def _evaluate_with(args: argparse.Namespace, progress: Progress) -> int:
-    from poppy_coach.analysis.evaluation import evaluate_exercise, to_csv, to_markdown
+    from poppy_coach.analysis.evaluation import evaluate_exercise, labelled, to_csv, to_markdown
     from poppy_coach.fileio import atomic_write_text
 
     rows = index_rows(args.index, args.exercise)
     progress.total = len(rows) + len({r["exercise"] for r in rows})
     results = []
     for exercise, items in sorted(read_rows(rows, progress).items()):
-        correct = [(Path(r["file"]).name, rec) for r, rec in items if r["label"] == "correct"]
-        errors = [(Path(r["file"]).name, rec, r["error"], r["body_part"])
-                  for r, rec in items if r["label"] == "error"]
+        correct, errors = labelled(items)
         if len(correct) < 3:
             raise InputError(args.index, f"{exercise}: leave-one-out evaluation needs at "
                                          f"least three correct recordings")
@@ -265,8 +263,8 @@ def _evaluate_with(args: argparse.Namespace, progress: Progress) -> int:
 def _cross_subject(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from poppy_coach.analysis.cross_subject import (Execution, leave_one_subject_out,
-                                                    one_person_judgements, one_person_shifts)
+    from poppy_coach.analysis.cross_subject import (executions_of, leave_one_subject_out,
+                                                    one_person_study)
 
     if args.allowance is not None and not args.one_person:
         raise InputError(None, "--allowance applies to --one-person models")
@@ -276,10 +274,10 @@ def _cross_subject(args: argparse.Namespace) -> int:
                                      "performed each recording", where="row 1")
     summary, shifts, judgements = [], [], []
     for exercise, items in sorted(read_rows(rows).items()):
-        executions = [Execution(Path(r["file"]).name, rec, r["subject"], r["label"] == "correct")
-                      for r, rec in items]
+        executions = executions_of(items)
         if args.one_person:
-            found = one_person_shifts(exercise, executions)
+            study = one_person_study(exercise, executions, args.allowance)
+            found, judged = study.shifts, study.judged
             shifts += found
             print(f"{exercise}: learned from one person, the others' correct executions score "
                   + ", ".join(f"{s.spreads:.1f} ({s.subject})" for s in found)
@@ -287,7 +285,6 @@ def _cross_subject(args: argparse.Namespace) -> int:
                   "global score is the person's own with an allowance of "
                   + ", ".join(f"{s.matching_spreads:.1f}" for s in found) + " spreads",
                   flush=True)
-            judged = one_person_judgements(exercise, executions, args.allowance)
             judgements.append(judged)
             print(f"{exercise}: one-person models (with the allowance, as learn) judging the "
                   f"others: detection AUC {judged.auc:.2f}; median score of their correct "

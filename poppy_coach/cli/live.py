@@ -46,12 +46,35 @@ def register(commands: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_live_agreement)
 
 
-def _kimore_study(args: argparse.Namespace) -> int:
-    from poppy_coach.analysis.kimore_study import EXPERT, study_exercise
+def kimore_exercise(data: Path, index: list[dict], scores: dict[str, dict], exercise: str
+                    ) -> tuple[dict, dict[str, str], dict[str, float]]:
+    """One KIMORE exercise's recordings, groups and clinical total scores (TS, NaN when
+    missing), by subject; an unreadable recording is skipped, saying so."""
     from poppy_coach.recordings import read_recording
 
-    index = read_csv(args.data / "index.csv", ("subject", "group", "exercise", "position"))
-    scores = {r["subject"]: r for r in read_csv(args.data / "scores.csv", ("subject",))}
+    recordings, groups, clinical = {}, {}, {}
+    for row in (r for r in index if r["exercise"] == exercise):
+        try:
+            recordings[row["subject"]] = read_recording(data / row["position"])
+        except InputError as e:
+            print(f"  skipped {row['subject']} {exercise}: {e}")
+            continue
+        groups[row["subject"]] = row["group"]
+        ts = scores.get(row["subject"], {}).get(f"TS_{exercise}")
+        clinical[row["subject"]] = float(ts) if ts not in (None, "") else math.nan
+    return recordings, groups, clinical
+
+
+def kimore_tables(data: Path) -> tuple[list[dict], dict[str, dict]]:
+    """KIMORE's index rows and its clinical scores by subject."""
+    index = read_csv(data / "index.csv", ("subject", "group", "exercise", "position"))
+    return index, {r["subject"]: r for r in read_csv(data / "scores.csv", ("subject",))}
+
+
+def _kimore_study(args: argparse.Namespace) -> int:
+    from poppy_coach.analysis.kimore_study import EXPERT, study_exercise
+
+    index, scores = kimore_tables(args.data)
     exercises = args.exercise or sorted({r["exercise"] for r in index})
     unknown = sorted(set(exercises) - {r["exercise"] for r in index})
     if unknown:
@@ -60,16 +83,7 @@ def _kimore_study(args: argparse.Namespace) -> int:
     print(f"{'exercise':8s} {'experts':>7s} {'subjects':>8s}  {'offline rho (p)':>16s}  "
           f"{'live rho (p)':>16s}")
     for exercise in exercises:
-        recordings, groups, clinical = {}, {}, {}
-        for row in (r for r in index if r["exercise"] == exercise):
-            try:
-                recordings[row["subject"]] = read_recording(args.data / row["position"])
-            except InputError as e:
-                print(f"  skipped {row['subject']} {exercise}: {e}")
-                continue
-            groups[row["subject"]] = row["group"]
-            ts = scores.get(row["subject"], {}).get(f"TS_{exercise}")
-            clinical[row["subject"]] = float(ts) if ts not in (None, "") else math.nan
+        recordings, groups, clinical = kimore_exercise(args.data, index, scores, exercise)
         n_experts = sum(g == EXPERT for g in groups.values())
         if n_experts < 2:
             raise InputError(args.data / "index.csv", f"exercise {exercise}: {n_experts} "

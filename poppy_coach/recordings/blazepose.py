@@ -151,16 +151,15 @@ def read_blazepose(path: str | Path, frame_rate: float = KERAAL_FRAME_RATE, *,
         numbers = sorted(frames, key=int)
     except (json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
         raise RecordingError(path, f"not a BlazePose positions file ({e})") from None
-    names = {name.lower(): i for i, name in enumerate(LANDMARKS)}
     landmarks = np.zeros((len(numbers), len(LANDMARKS), 3))
     for row, number in enumerate(numbers):
         frame = frames[number]
-        if not isinstance(frame, dict) or {k.lower() for k in frame} != set(names):
+        if not isinstance(frame, dict) or {k.lower() for k in frame} != set(_L):
             raise RecordingError(path, f"a frame needs the {len(LANDMARKS)} BlazePose "
                                        "landmarks", where=f"frame {number}")
         for name, xyz in frame.items():
             try:
-                landmarks[row, names[name.lower()]] = xyz
+                landmarks[row, _L[name.lower()]] = xyz
             except (TypeError, ValueError):
                 raise RecordingError(path, f"landmark {name!r} is not [x, y, z]",
                                      where=f"frame {number}") from None

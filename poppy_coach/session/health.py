@@ -67,13 +67,17 @@ class HealthReporter:
             return
         self._last_said = said
         try:
-            self.put(json.dumps(self.document(state, status(), now)).encode())
+            self.put(json.dumps(self.document(state, status(), now, said[1:])).encode())
         except Exception as e:  # the network is never a reason to stop coaching
             log.warning("could not publish the health key: %s", e)
 
-    def document(self, state: str, status: str, now: float | None = None) -> dict:
-        """The health document now (``now``: the clock's reading, for the frame rate)."""
+    def document(self, state: str, status: str, now: float | None = None,
+                 alive_and_stopped: tuple[bool, bool] | None = None) -> dict:
+        """The health document now (``now``: the clock's reading, for the frame rate;
+        ``alive_and_stopped``: the host's presence and the safety stop, as just read)."""
         now = self.clock() if now is None else now
+        host_alive, safety_stop = (alive_and_stopped if alive_and_stopped is not None
+                                   else (self.receiver.host_alive, self.robot.safety_stopped))
         stats = self.receiver.stats
         rate = None
         if self._last_put is not None and now > self._last_put[0]:
@@ -82,10 +86,10 @@ class HealthReporter:
         safety = getattr(self.robot, "safety", None)
         return {"format": FORMAT, "version": VERSION,
                 "time": datetime.now(timezone.utc).isoformat(timespec="seconds"),
-                "state": state, "status": status, "host_alive": self.receiver.host_alive,
+                "state": state, "status": status, "host_alive": host_alive,
                 "frame_rate": rate, "link": stats.to_dict(),
                 "temperatures": dict(safety.temperatures) if safety else {},
-                "safety_stop": self.robot.safety_stopped,
+                "safety_stop": safety_stop,
                 "temperature_glitches": safety.glitches if safety else 0}
 
     # -- per session (coach.LinkCounts) -------------------------------------------------

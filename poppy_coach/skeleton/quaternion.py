@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 # L(a) = [[w, -x, -y, -z], [x, w, -z, y], [y, z, w, -x], [z, -y, x, w]] for a = (w, x, y, z):
-# L(a)[i, k] = _L_SIGN[i, k] * a[_L_INDEX[i, k]].
-_L_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
-_L_SIGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=float)
+# L(a)[i, k] = L_SIGN[i, k] * a[L_INDEX[i, k]].
+L_INDEX = np.array([[0, 1, 2, 3], [1, 0, 3, 2], [2, 3, 0, 1], [3, 2, 1, 0]])
+L_SIGN = np.array([[1, -1, -1, -1], [1, 1, -1, 1], [1, 1, 1, -1], [1, -1, 1, 1]], dtype=float)
 _CONJUGATE = np.array([1.0, -1.0, -1.0, -1.0])
 
 
@@ -23,7 +23,7 @@ def left_matrix(a: np.ndarray) -> np.ndarray:
 
     One gather and one product by +-1 (exact, signed zeros included: the same values as
     stacking w, -x, ... component by component, which cost five np.stack calls)."""
-    return np.multiply(a[..., _L_INDEX], _L_SIGN, order="C")  # C order, as np.stack gave
+    return np.multiply(a[..., L_INDEX], L_SIGN, order="C")  # C order, as np.stack gave
 
 
 def qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
