@@ -1,6 +1,6 @@
 #!/usr/bin/env python3
 """Which joints to take relative to their rest posture: the measurement behind
-``rest_posture.TRUNK_JOINTS``.
+``rest_posture.TRUNK_JOINTS`` and ``rest_posture.still_arm_joints``.
 
     .venv/bin/python scripts/compare_rest_variants.py [VARIANT,...]
 
@@ -9,10 +9,12 @@ takes relative to their rest (the median of the first ``REST_FRAMES`` frames fro
 detected start), it prints the leave-one-subject-out detection AUC of every UI-PRMD
 movement (as ``poppy-coach cross-subject``) and the KERAAL Table I detection AUC of every
 exercise (as ``poppy-coach evaluate``). Variants: none, trunk (SpineMid, Neck), kept
-(trunk and shoulders: the code's choice), arms (the arm joints but the shoulders), every
-(every feature joint), and fading-0.25 / fading-0.5 (the kept joints, and each arm joint's
-rest taken out only near it: weighted by exp(-d^2 / 2 s^2), d its distance from its rest, s
-0.25 or 0.5 spine lengths, so that a raised arm keeps its place).
+(trunk and shoulders), still-arms (kept, and the arm each model's demos leave still: the
+code's choice), arms (the arm joints but the shoulders), every (every feature joint), and
+fading-0.25 / fading-0.5 (the kept joints, and each arm joint's rest taken out only near
+it: weighted by exp(-d^2 / 2 s^2), d its distance from its rest, s 0.25 or 0.5 spine
+lengths, so that a raised arm keeps its place). Every variant but still-arms fixes the
+joints for every exercise.
 """
 
 import sys
@@ -22,7 +24,7 @@ import numpy as np
 from poppy_coach.analysis import model, rest_posture
 from poppy_coach.analysis.cross_subject import executions_of, leave_one_subject_out
 from poppy_coach.analysis.evaluation import evaluate_exercise, labelled
-from poppy_coach.analysis.features import FEATURE_JOINTS, JOINT_DIM
+from poppy_coach.analysis.features import FEATURE_JOINTS
 from poppy_coach.cli.options import index_rows, read_rows
 from poppy_coach.paths import SHARED_DATA_DIR
 from poppy_coach.skeleton.joints import Joint
@@ -42,18 +44,12 @@ VARIANTS = {
 FADING = {"fading-0.25": 0.25, "fading-0.5": 0.5}
 
 
-def columns(joints: tuple[Joint, ...]) -> np.ndarray:
-    """Position columns of ``joints`` in a flat pose (as ``rest_posture.trunk_columns``)."""
-    return np.array([FEATURE_JOINTS.index(j) * JOINT_DIM + 4 + c for j in joints
-                     for c in range(3)], dtype=int)
-
-
 def fading_from_rest(scale: float):
     """``rest_posture.from_rest`` with the arms' rest taken out near it only (``FADING``)."""
-    arms = columns(VARIANTS["arms"]).reshape(-1, 3)
-    trunk = rest_posture.trunk_columns()
+    arms = rest_posture.position_columns(VARIANTS["arms"]).reshape(-1, 3)
+    trunk = rest_posture.position_columns()
 
-    def from_rest(poses: np.ndarray, start: int = 0) -> np.ndarray:
+    def from_rest(poses: np.ndarray, start: int = 0, joints=None) -> np.ndarray:
         rest = np.median(poses[start:start + rest_posture.REST_FRAMES], axis=0)
         out = np.array(poses, dtype=float)
         out[:, trunk] -= rest[trunk]
@@ -76,16 +72,17 @@ def keraal_aucs() -> list[str]:
 
 
 def main() -> None:
-    names = sys.argv[1].split(",") if len(sys.argv) > 1 else list(VARIANTS) + list(FADING)
-    kept_from_rest, kept_columns = model.from_rest, rest_posture.trunk_columns
+    names = (sys.argv[1].split(",") if len(sys.argv) > 1
+             else list(VARIANTS) + ["still-arms"] + list(FADING))
+    kept = model.from_rest, model.TRUNK_JOINTS, model.still_arm_joints
     for name in names:
-        model.from_rest, rest_posture.trunk_columns = kept_from_rest, kept_columns
+        model.from_rest, model.TRUNK_JOINTS, model.still_arm_joints = kept
         if name in FADING:
             model.from_rest = fading_from_rest(FADING[name])
-        else:
-            chosen = columns(VARIANTS[name])
-            # from_rest reads the module's trunk_columns at each call.
-            rest_posture.trunk_columns = lambda chosen=chosen: chosen
+        if name != "still-arms":
+            # The model's rest joints are its TRUNK_JOINTS and its still arms' at each fit.
+            model.TRUNK_JOINTS = VARIANTS.get(name, rest_posture.TRUNK_JOINTS)
+            model.still_arm_joints = lambda movements: ()
         print(f"{name}: UI-PRMD {', '.join(uiprmd_aucs())}; KERAAL {', '.join(keraal_aucs())}",
               flush=True)
 

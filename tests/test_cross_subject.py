@@ -115,6 +115,10 @@ def test_cross_subject_command_prints_auc_and_unseen_scores():
     assert result["auc"] == pytest.approx(detection_auc(np.array(correct), np.array(wrong)),
                                           abs=0.02)
     assert set(result["per_subject_auc"]) == {"s01", "s02", "s03"}
+    left = [(s["body_parts"]["left_arm"], s["correct"]) for s in result["scores"]]
+    assert result["part_auc"]["left_arm"] == pytest.approx(detection_auc(
+        np.array([v for v, c in left if c]), np.array([v for v, c in left if not c])),
+        abs=0.02)
 
 
 def test_cross_subject_without_subjects_names_the_index(tmp_path):
@@ -130,12 +134,14 @@ def test_learn_says_whether_its_demonstrations_are_of_one_person(tmp_path):
     assert several.returncode == 0, several.stderr
     assert "calibration: leave one subject out" in several.stdout
     assert "one person" not in several.stdout
+    assert "left arm still in this exercise" in several.stdout  # m07: the right arm moves
     keraal = Path(__file__).parent / "data" / "keraal"
     one = _cli("learn", "--exercise", "CTK", "--correct",
                *(str(keraal / f"G3-CTK-C-{i}.txt.gz") for i in range(3)),
                "--out", str(tmp_path / "CTK.npz"))
     assert one.returncode == 0, one.stderr
     assert "all 3 demonstrations are of one person" in one.stdout
+    assert "still in this exercise" not in one.stdout  # CTK moves both arms
     assert ExerciseModel.load(tmp_path / "CTK.npz").meta["allowance_spreads"] > 0
 
 

@@ -107,7 +107,7 @@ def _meta(arrays, **changes):
 @pytest.mark.parametrize("case,message", [
     ("version", "version"), ("format", "not a poppy-coach-exercise-model"),
     ("exercise", "exercise 'ELK'"), ("shape", "ideal_means"), ("missing", "ideal_covariances"),
-    ("nan", "ideal_times"), ("gmm", "gmm_means")])
+    ("nan", "ideal_times"), ("gmm", "gmm_means"), ("rest_joints", "rest_joints")])
 def test_foreign_or_corrupt_files_fail_clearly(small, tmp_path, case, message):
     (model, _), _, _ = small
     good = tmp_path / "good.npz"
@@ -120,6 +120,7 @@ def test_foreign_or_corrupt_files_fail_clearly(small, tmp_path, case, message):
         "missing": lambda a: a.pop("ideal_covariances"),
         "nan": lambda a: a["ideal_times"].__setitem__(3, np.nan),
         "gmm": lambda a: a.pop("gmm_means"),
+        "rest_joints": lambda a: _meta(a, rest_joints=["SpineMid", "KneeLeft"]),
     }
     bad = _rewrite(good, tmp_path / "bad.npz", changes[case])
     with pytest.raises(ModelError, match=message) as e:

@@ -1,18 +1,22 @@
-"""The trunk's rest posture is taken out of the pose; a lean during the movement is not."""
+"""The trunk's rest posture, and a still arm's, are taken out of the pose; a lean or an arm
+moved during the movement is not."""
 
+import csv
 import dataclasses
 
 import numpy as np
 import pytest
 
 from poppy_coach.analysis.features import POSE_DIM, recording_features
+from poppy_coach.analysis.live_agreement import compare_with_offline
 from poppy_coach.analysis.model import ExerciseModel
-from poppy_coach.analysis.rest_posture import REST_FRAMES, from_rest, rest_offset, trunk_columns
+from poppy_coach.analysis.rest_posture import (ARM_JOINTS, REST_FRAMES, TRUNK_JOINTS,
+                                               from_rest, position_columns, rest_offset)
 from poppy_coach.skeleton.joints import Joint
 from poppy_coach.skeleton.recording import Recording
 from poppy_coach.paths import MODELS_DIR
 from poppy_coach.recordings import read_recording
-from conftest import KERAAL_COPIES
+from conftest import DATA_DIR, KERAAL_COPIES
 
 
 def _leaned(recording: Recording, degrees: np.ndarray) -> Recording:
@@ -43,7 +47,7 @@ def test_only_the_trunk_is_taken_relative_to_its_rest(execution):
     poses = recording_features(execution)
     start = 7
     relative = from_rest(poses, start)
-    trunk = trunk_columns()
+    trunk = position_columns()
     others = np.setdiff1d(np.arange(POSE_DIM), trunk)
     np.testing.assert_array_equal(relative[:, others], poses[:, others])
     np.testing.assert_allclose(np.median(relative[start:start + REST_FRAMES, trunk], axis=0),
@@ -74,3 +78,75 @@ def test_a_trunk_leaning_during_the_movement_lowers_the_spine_score(ctk, executi
     assert leaning["spine"] < straight["spine"] - 30, (straight, leaning)
     for arm in ("left_arm", "right_arm"):
         assert leaning[arm] == pytest.approx(straight[arm], abs=1.0), arm
+
+
+LEFT_ARM = (Joint.ElbowLeft, Joint.WristLeft, Joint.HandLeft, Joint.HandTipLeft,
+            Joint.ThumbLeft)
+
+
+def _arm_turned(recording: Recording, degrees: np.ndarray) -> Recording:
+    """The recording with the left arm turned away from the body about the left shoulder by
+    ``degrees[t]`` (about the sensor's z axis, in the frontal plane)."""
+    p = recording.positions.copy()
+    a = np.radians(degrees)[:, None]
+    pivot = p[:, Joint.ShoulderLeft]
+    for joint in LEFT_ARM:
+        v = p[:, joint] - pivot
+        x = v[:, :1] * np.cos(a) - v[:, 1:2] * np.sin(a)
+        y = v[:, :1] * np.sin(a) + v[:, 1:2] * np.cos(a)
+        p[:, joint] = pivot + np.concatenate([x, y, v[:, 2:]], axis=1)
+    return dataclasses.replace(recording, positions=p)
+
+
+@pytest.fixture(scope="module")
+def abduction():
+    """UI-PRMD m07 (right shoulder abduction, the left arm hanging still): a model learned
+    from two people's correct repetitions, and a third person's correct one."""
+    rows = [r for r in csv.DictReader(open(DATA_DIR / "uiprmd" / "index.csv"))
+            if r["label"] == "correct"]
+    read = {r["file"]: read_recording(DATA_DIR / "uiprmd" / r["file"]) for r in rows}
+    demos = [read[r["file"]] for r in rows if r["subject"] != "s03"]
+    model = ExerciseModel.fit("m07", demos, subjects=[r["subject"] for r in rows
+                                                      if r["subject"] != "s03"])
+    return model, next(read[r["file"]] for r in rows if r["subject"] == "s03")
+
+
+def test_the_arm_a_movement_leaves_still_is_taken_relative_to_its_rest(abduction, ctk):
+    model, _ = abduction
+    assert model.rest_joints == TRUNK_JOINTS + ARM_JOINTS[0]  # the left arm, not the right
+    assert ctk.rest_joints == TRUNK_JOINTS  # both arms move in every KERAAL exercise
+
+
+def test_a_still_arm_held_away_from_the_start_costs_nothing(abduction):
+    """How a person lets the still arm hang (10 degrees out, from start to end) is posture:
+    every score stays within a point."""
+    model, execution = abduction
+    straight = model.percent(model.score(execution)[1])
+    held = model.percent(model.score(_arm_turned(execution,
+                                                 np.full(execution.n_frames, 10.0)))[1])
+    for level, value in straight.items():
+        assert held[level] == pytest.approx(value, abs=1.0), level
+
+
+def test_a_still_arm_moved_during_the_movement_lowers_its_score(abduction):
+    """The same arm lifted 20 degrees during the movement (a compensation) costs the left
+    arm, not the right."""
+    model, execution = abduction
+    straight = model.percent(model.score(execution)[1])
+    start = model.start_frame(execution)
+    degrees = 20.0 * np.clip((np.arange(execution.n_frames) - start - 2 * REST_FRAMES) / 30,
+                             0.0, 1.0)
+    moved = model.percent(model.score(_arm_turned(execution, degrees))[1])
+    assert moved["left_arm"] < straight["left_arm"] - 30, (straight, moved)
+    assert moved["right_arm"] == pytest.approx(straight["right_arm"], abs=1.0)
+
+
+def test_the_live_assessor_takes_the_still_arm_from_its_rest_too(abduction):
+    """Live, the repetition's rest is the model's joints' too: the held-away arm scores as
+    offline (UI-PRMD has no orientations: positions only, as `assess` does)."""
+    model, execution = abduction
+    held = _arm_turned(execution, np.full(execution.n_frames, 10.0))
+    agreement = compare_with_offline(model, held, positions_only=True)
+    (live,) = agreement.repetitions
+    assert live.body_parts["left_arm"] == pytest.approx(
+        agreement.offline.body_parts["left_arm"], abs=10.0)

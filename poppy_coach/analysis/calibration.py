@@ -14,12 +14,12 @@ TAIL_QUANTILE = 0.05  # below the experts' 5th percentile frame, the score decay
 
 # How much lower, in the experts' own spreads (``Calibration.spread``), the median pair of a
 # correct execution by someone else scores than that of a held-out repetition of the one
-# person a model was learned from: the median over UI-PRMD's movements and people, printed
-# by `poppy-coach cross-subject --one-person --index ../shared/data/uiprmd/index.csv`
-# (docs/analysis.md). A model learned from one person grants it to every pair, so that its
-# tolerance is nearer that of a new person than of the demonstrator repeating himself (a
-# stranger's correct execution still scores lower, median 55 % against 75 %: larger
-# allowances raise the errors too and rank worse, the same command with --allowance).
+# person a model was learned from, printed by `poppy-coach cross-subject --one-person
+# --index ../shared/data/uiprmd/index.csv` (docs/analysis.md): about the arm that moves,
+# 2.62 (the trunk and a still arm, taken from their rest, shift 0.06-0.24). A model learned
+# from one person grants it to every pair, so that its tolerance is nearer that of a new
+# person than of the demonstrator repeating himself: a stranger's correct execution scores
+# about 77 % (the median shift, 0.24, would put it at 53 % for 0.02 of detection AUC).
 ONE_PERSON_ALLOWANCE = 2.3
 
 

@@ -80,8 +80,10 @@ class MovementResult:
     def subjects(self) -> list[str]:
         return sorted({s.subject for s in self.scores})
 
-    def _values(self, correct: bool, subject: str | None = None) -> np.ndarray:
-        return np.array([s.global_score for s in self.scores if s.correct == correct
+    def _values(self, correct: bool, subject: str | None = None,
+                part: str | None = None) -> np.ndarray:
+        return np.array([s.global_score if part is None else s.body_parts[part]
+                         for s in self.scores if s.correct == correct
                          and (subject is None or s.subject == subject)])
 
     @property
@@ -97,6 +99,10 @@ class MovementResult:
     @property
     def median_error(self) -> float:
         return float(np.median(self._values(False)))
+
+    def part_auc(self, part: str) -> float:
+        """Detection AUC of one body part's score alone, over all held-out executions."""
+        return detection_auc(self._values(True, part=part), self._values(False, part=part))
 
     def subject_auc(self, subject: str) -> float:
         """AUC within one held-out person (their correct against their erroneous ones)."""

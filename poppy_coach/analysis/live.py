@@ -393,10 +393,12 @@ class LiveAssessor:
         self._reset_repetition()
         start = max(start, now - self._ring + 1, 0)
         self._rep_first = start
-        # The trunk's rest posture, from the repetition's first frames (``rest_posture``):
-        # the start is found after the motion crossed its threshold, so they are here.
+        # The trunk's (and a still arm's) rest posture, from the repetition's first frames
+        # (``rest_posture``): the start is found after the motion crossed its threshold, so
+        # they are here.
         self._rest = rest_offset(self._poses[self._rows(start, min(start + REST_FRAMES - 1,
-                                                                    now))])
+                                                                    now))],
+                                 self.model.rest_joints)
         self._rep_start_t = float(self._times[start % self._ring])
         self._segment_first = start
         self._next_align = start

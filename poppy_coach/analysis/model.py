@@ -5,8 +5,8 @@
 Learning (``ExerciseModel.fit``):
  1. pose features of each demonstration (``features``), trimmed to start ``START_MARGIN``
     frames before the motion value first crosses its threshold (Otsu on the demos), the
-    trunk taken relative to its posture at rest (``rest_posture``; so is every recording
-    scored, from its own start);
+    trunk, and an arm the demos leave still, taken relative to their posture at rest
+    (``rest_posture``; so is every recording scored, from its own start);
  2. DTW alignment of every demonstration to the medoid one (geodesic cost, band): the demos
     share one time line t in [0, 1] (``fitting.DemoAligner``);
  3. a Riemannian GMM over (t, pose) on R x (S^3 x R^3)^11 (``gmm``);
@@ -46,8 +46,9 @@ from poppy_coach.analysis.features import pose_manifold, recording_features
 from poppy_coach.analysis.fitting import DemoAligner, FitReport, calibration_folds, fit_core
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.model_file import read_model, write_model
-from poppy_coach.analysis.rest_posture import from_rest
+from poppy_coach.analysis.rest_posture import TRUNK_JOINTS, from_rest, still_arm_joints
 from poppy_coach.analysis.scoring import CoreFit, Scored, score_poses
+from poppy_coach.skeleton.joints import Joint
 from poppy_coach.skeleton.recording import Recording
 
 DEFAULT_COMPONENTS = 6
@@ -92,6 +93,8 @@ class ExerciseModel:
     meta: facts of the training (files, components, hyper-parameters), JSON-able.
     position_calibration: Calibration of the position-only scores, for recordings whose
         orientations were derived from positions (their twist about the bone is unknown).
+    rest_joints: the joints whose positions are taken relative to their rest posture
+        (``rest_posture``): the trunk's, and those of an arm the demos leave still.
     Feature function: ``features(recording)``; per frame ``pose_features``.
     """
 
@@ -108,6 +111,7 @@ class ExerciseModel:
     band: float = dtw.DEFAULT_BAND
     meta: dict = field(default_factory=dict)
     position_calibration: Calibration | None = None
+    rest_joints: tuple[Joint, ...] = TRUNK_JOINTS
 
     # -- learning -----------------------------------------------------------------------------
 
@@ -145,12 +149,9 @@ class ExerciseModel:
                              "held-out demos)")
         if subjects is not None and len(subjects) != len(correct):
             raise ValueError(f"{len(subjects)} subjects for {len(correct)} correct recordings")
-        demos = [features(r) for r in correct]
-        values = [segmentation.motion_values(x, pose_manifold(), _window(window_seconds, r))
-                  for x, r in zip(demos, correct)]
-        threshold = segmentation.otsu_threshold(np.concatenate(values))
-        starts = [segmentation.start_frame(v, threshold) for v in values]
-        trimmed = [from_rest(x[s:]) for x, s in zip(demos, starts)]
+        trimmed, threshold = demo_movements(correct, window_seconds)
+        rest_joints = TRUNK_JOINTS + still_arm_joints(trimmed)
+        trimmed = [from_rest(x, 0, rest_joints) for x in trimmed]
         aligner = DemoAligner(trimmed, band)
         everyone = list(range(len(trimmed)))
         regularisation = (reg_covar, orientation_reg_covar)
@@ -199,7 +200,8 @@ class ExerciseModel:
                           "allowance_spreads": allowance,
                           "errors": [r.source for r, _, _ in errors]},
                     position_calibration=calibration_from(loo_positions, train_positions,
-                                                          allowance))
+                                                          allowance),
+                    rest_joints=rest_joints)
         error_features = [model.classifier_features(r) for r, _, _ in errors]
         error_labels = [make_label(e, p) for _, e, p in errors]
         if errors:
@@ -244,7 +246,7 @@ class ExerciseModel:
         A recording with derived orientations is scored on its positions only."""
         poses = features(recording)
         start = self.start_frame(recording, poses)
-        poses = from_rest(poses, start)
+        poses = from_rest(poses, start, self.rest_joints)
         return poses, score_poses(core, poses, start, self.band, recording.orientations_derived)
 
     def calibration_for(self, scored: Scored) -> Calibration:
@@ -272,6 +274,19 @@ class ExerciseModel:
     def load(cls, path: str | Path, exercise: str | None = None) -> "ExerciseModel":
         """Read and check a model file; ``exercise``, when given, must match its exercise."""
         return cls(**read_model(path, exercise))
+
+
+def demo_movements(correct: list[Recording], window_seconds: float = DEFAULT_WINDOW_SECONDS
+                   ) -> tuple[list[np.ndarray], float]:
+    """(each demo's poses from its detected start, the motion threshold): Otsu's split of
+    the demos' motion values, each demo starting ``START_MARGIN`` frames before its first
+    crossing."""
+    demos = [features(r) for r in correct]
+    values = [segmentation.motion_values(x, pose_manifold(), _window(window_seconds, r))
+              for x, r in zip(demos, correct)]
+    threshold = segmentation.otsu_threshold(np.concatenate(values))
+    return ([x[segmentation.start_frame(v, threshold):] for x, v in zip(demos, values)],
+            threshold)
 
 
 def _window(window_seconds: float, recording: Recording) -> int:

@@ -18,20 +18,23 @@ import numpy as np
 from poppy_coach.analysis import segmentation
 from poppy_coach.analysis.calibration import Calibration
 from poppy_coach.analysis.classifier import ErrorClassifier
-from poppy_coach.analysis.features import POSE_DIM, pose_manifold, time_pose_manifold
+from poppy_coach.analysis.features import (FEATURE_JOINTS, POSE_DIM, pose_manifold,
+                                           time_pose_manifold)
 from poppy_coach.analysis.gmm import RiemannianGMM
 from poppy_coach.analysis.scoring import LEVELS
 from poppy_coach.errors import ModelError
 from poppy_coach.fileio import atomic_write_bytes
+from poppy_coach.skeleton.joints import Joint
 
 if TYPE_CHECKING:
     from poppy_coach.analysis.model import ExerciseModel
 
 MODEL_FORMAT = "poppy-coach-exercise-model"
-# 5: the orientations' own covariance floor (GMM layout 2); 4: the trunk relative to its
-# rest posture (``rest_posture``); 3: calibration folds by subject, motion agreement (another
+# 6: the joints taken relative to their rest are the model's (a still arm's too); 5: the
+# orientations' own covariance floor (GMM layout 2); 4: the trunk relative to its rest
+# posture (``rest_posture``); 3: calibration folds by subject, motion agreement (another
 # movement); 2: calibration over alignment pairs, open end.
-MODEL_VERSION = 5
+MODEL_VERSION = 6
 # A shipped model (models/*.npz) is ~4 MB, ~7 MB unpacked: a header promising far more
 # than these limits is corrupt.
 MAX_ARRAY_BYTES = 256 * 2**20
@@ -56,7 +59,7 @@ def write_model(model: ExerciseModel, path: str | Path) -> None:
             "pass_score": model.calibration.pass_score,
             "position_pass_score": model.position_calibration.pass_score,
             "motion_threshold": model.motion_threshold, "window_seconds": model.window_seconds,
-            "band": model.band,
+            "band": model.band, "rest_joints": [j.name for j in model.rest_joints],
             "segments": {s: [[g.start, g.end, g.kind] for g in segs]
                          for s, segs in model.segments.items()},
             "classifier": None, "training": model.meta}
@@ -157,7 +160,19 @@ def _fields(arrays: dict[str, np.ndarray], meta: dict, source: str) -> dict[str,
                 window_seconds=float(meta["window_seconds"]), segments=segments,
                 band=float(meta["band"]), meta=dict(meta.get("training") or {}),
                 position_calibration=calibration("position_calibration",
-                                                 "position_pass_score"))
+                                                 "position_pass_score"),
+                rest_joints=_rest_joints(meta, source))
+
+
+def _rest_joints(meta: dict, source: str) -> tuple[Joint, ...]:
+    """The metadata's ``rest_joints``: names of feature joints."""
+    names = meta.get("rest_joints")
+    known = {j.name: j for j in FEATURE_JOINTS}
+    if not isinstance(names, list) or not all(isinstance(n, str) and n in known
+                                              for n in names):
+        raise ModelError(source, f"metadata rest_joints = {names!r}: expected names of "
+                                 f"the feature joints", where="key 'metadata'")
+    return tuple(known[n] for n in names)
 
 
 def _read_npz(path: str | Path, source: str) -> dict[str, np.ndarray]:

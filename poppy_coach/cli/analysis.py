@@ -124,6 +124,7 @@ def _learn(args: argparse.Namespace) -> int:
 
 def _learn_with(args: argparse.Namespace, progress: Progress) -> int:
     from poppy_coach.analysis.model import DEFAULT_COMPONENTS, ExerciseModel
+    from poppy_coach.analysis.rest_posture import ARM_JOINTS
     from poppy_coach.analysis.scoring import LEVELS
     from poppy_coach.recordings import read_recording
 
@@ -158,6 +159,11 @@ def _learn_with(args: argparse.Namespace, progress: Progress) -> int:
         print(f"  GMM: {model.gmm.n_components_} components over (t, pose), "
               f"ideal movement of {len(model.ideal_times)} steps; segments: "
               + ", ".join(f"{s} {len(v)}" for s, v in model.segments.items()))
+        still = [arm for arm, joints in zip(("left arm", "right arm"), ARM_JOINTS)
+                 if set(joints) <= set(model.rest_joints)]
+        if still:
+            print(f"  {' and '.join(still)} still in this exercise: taken from its rest "
+                  f"posture, so how it hangs is not scored, its moving is")
         if model.meta["calibration"] != "leave one subject out":
             print(f"  warning: all {len(correct)} demonstrations are of one person (give the "
                   f"index a subject column if they are not): the calibration says how that "
@@ -265,6 +271,7 @@ def _cross_subject(args: argparse.Namespace) -> int:
 
     from poppy_coach.analysis.cross_subject import (executions_of, leave_one_subject_out,
                                                     one_person_study)
+    from poppy_coach.analysis.features import BODY_PART_NAMES
 
     if args.allowance is not None and not args.one_person:
         raise InputError(None, "--allowance applies to --one-person models")
@@ -305,6 +312,7 @@ def _cross_subject(args: argparse.Namespace) -> int:
                 "median_error": round(result.median_error, 2),
                 "per_subject_auc": {s: round(result.subject_auc(s), 4)
                                     for s in result.subjects},
+                "part_auc": {p: round(result.part_auc(p), 4) for p in BODY_PART_NAMES},
                 "scores": [{"file": s.name, "subject": s.subject, "correct": s.correct,
                             "global": round(s.global_score, 2),
                             "body_parts": {p: round(v, 2) for p, v in s.body_parts.items()},
@@ -312,11 +320,12 @@ def _cross_subject(args: argparse.Namespace) -> int:
                 flush=True)
             continue
         per_subject = ", ".join(f"{s} {result.subject_auc(s):.2f}" for s in result.subjects)
+        per_part = ", ".join(f"{p} {result.part_auc(p):.2f}" for p in BODY_PART_NAMES)
         print(f"{exercise}: {len(result.subjects)} subjects, {len(result.scores)} executions "
               f"({seconds:.0f} s): detection AUC {result.auc:.2f}; median score of unseen "
               f"people's correct executions {result.median_correct:.1f} %, erroneous "
-              f"{result.median_error:.1f} %; AUC within each held-out person: {per_subject}",
-              flush=True)
+              f"{result.median_error:.1f} %; AUC within each held-out person: {per_subject}; "
+              f"each body part's score alone: {per_part}", flush=True)
     if shifts:
         print(f"median over {len(shifts)} one-person models: "
               f"{np.median([s.spreads for s in shifts]):.2f} spreads (matching the median "
