@@ -92,6 +92,23 @@ def test_a_model_from_experts_scores_other_subjects_offline_and_live():
     assert n == len(others) and -1 <= rho <= 1 and 0 <= p <= 1
 
 
+
+def test_live_ends_back_to_back_trunk_rotations_where_the_offline_cut_does():
+    """Es3: the rotations follow each other without rest, and these two Parkinson patients
+    rotate less far than the experts, so the online alignment stalls before the experts'
+    held extreme; each return to the final pose still ends a repetition (the end of the
+    movement judged by the alignment it is scored with). Before, live found 2 of P_ID2's 5
+    and none of P_ID5's 3."""
+    subjects = ["E_ID1", "E_ID2", "P_ID2", "P_ID5"]
+    recordings, groups = load("Es3", subjects)
+    result, _ = study_exercise("Es3", recordings, groups, {s: 0.0 for s in subjects},
+                               per_expert=2)
+    assert [s.subject for s in result.subjects] == ["P_ID2", "P_ID5"]
+    for s in result.subjects:
+        assert s.offline_repetitions >= 3
+        assert abs(s.live_repetitions - s.offline_repetitions) <= 1, s
+
+
 def test_positions_only_scores_the_same_repetitions_on_positions():
     """As from a camera: the same cut, every repetition scored on positions (the model's
     position calibration) offline and live, and scores that differ from the full ones."""

@@ -67,20 +67,57 @@ def test_a_still_moment_half_way_does_not_end_the_repetition():
     assert [k for k, _ in events] == ["start", "end"]
 
 
+def cycles(n_frames=120, period=40):
+    """A continuous movement whose pose passes the final pose every ``period`` frames: its
+    distance to it, 0 at frames 0, 40, 80."""
+    distance = (np.arange(n_frames) % period) / 10.0
+    return np.minimum(distance, period / 10 - distance)
+
+
 def test_back_to_back_repetitions_end_at_the_final_pose():
     # Continuous motion; the pose passes the final pose at frames 40 and 80.
-    frames = np.arange(120)
-    distance = (frames % 40) / 10.0
-    distance = np.minimum(distance, 4 - distance)  # 0 at 0, 40, 80: the final pose
+    distance = cycles()
     f = finder()
     f.begin(0)
     events = []
-    for i in frames:
+    for i in range(len(distance)):
         progress = min(1.0, (i - f.start) / 38.0)  # the current repetition's alignment
         events += [(e.kind, e.frame) for e in f.push(i, 2.0, progress, distance[i])]
     ends = [fr for k, fr in events if k == "end"]
     assert ends[:2] == [40, 80]
     assert [fr for k, fr in events if k == "start"][:2] == [41, 81]
+
+
+def test_back_to_back_repetitions_end_when_the_online_alignment_lags():
+    # The online alignment stalls at 0.3 (the patient leaves out part of the ideal
+    # movement); aligned with both ends known, each cycle is the whole movement.
+    distance = cycles()
+    f = finder()
+    f.begin(0)
+    asked, events = [], []
+
+    def aligned(end):
+        asked.append(end)
+        return 1.0
+
+    for i, d in enumerate(distance):
+        events += [(e.kind, e.frame) for e in f.push(i, 2.0, 0.3, d, aligned_progress=aligned)]
+    assert [fr for k, fr in events if k == "end"] == [40, 80]
+    assert [fr for k, fr in events if k == "start"] == [41, 81]
+    assert asked == [40, 80]  # asked once per return, not every frame
+
+
+def test_a_return_to_the_final_pose_half_way_does_not_end_the_repetition():
+    # ELK-like: back to the rest pose in the middle of the movement (frame 40), which the
+    # alignment places half-way; the return at frame 80 completes it.
+    distance = cycles()
+    f = finder()
+    f.begin(0)
+    events = []
+    for i, d in enumerate(distance):
+        events += [(e.kind, e.frame) for e in
+                   f.push(i, 2.0, 0.3, d, aligned_progress=lambda end: end / 80)]
+    assert events == [("end", 80), ("start", 81)]
 
 
 def test_a_repetition_that_never_reaches_the_end_is_abandoned():

@@ -319,7 +319,7 @@ class LiveAssessor:
             events += self._catch_up(i)
             end_distance = float(self._cost_rows[self._rep_last % self._ring, -1])
             boundaries = self._finder.push(i, motion, self._dtw.progress, end_distance,
-                                           self._match_progress)
+                                           self._match_progress, self._aligned_progress)
         else:
             boundaries = self._finder.push(i, motion)
         return events + self._apply(boundaries, i)
@@ -329,6 +329,14 @@ class LiveAssessor:
         lo = self._dtw.position
         row = self._cost_rows[self._rep_last % self._ring]
         return (lo + int(np.argmin(row[lo:]))) / (len(row) - 1)
+
+    def _aligned_progress(self, end: int) -> float:
+        """Progress the repetition's final alignment (``_final_alignment``'s open-end DTW)
+        reaches if the repetition ends at frame ``end``: O(frames x ideal steps), asked
+        about once per cycle of the movement."""
+        rows = self._rows(self._rep_first, end)
+        path = dtw.align_costs(self._cost_rows[rows], self.model.band, open_end=True).path
+        return float(path[-1, 1]) / (len(self.model.ideal_times) - 1)
 
     def _band_cost(self, pose: np.ndarray, lo: int, hi: int) -> np.ndarray:
         """The online DTW's local costs: the current frame's row, computed once in _align."""

@@ -8,11 +8,19 @@ the ideal movement has gone most of the way (``min_progress``) and either
 - the patient rests (motion value under the threshold for ``rest_frames`` frames): the
   repetition ends at the last of them (rest-motion-rest, as in a KERAAL session); or
 - the patient goes on without a pause (back-to-back repetitions, as in KIMORE): the pose
-  reaches the ideal movement's final pose and leaves it again; the repetition ends at the
-  frame nearest that pose, and the next one starts there.
+  comes back towards the ideal movement's final pose (a prominent minimum of its distance
+  to it: ``leave_distance`` nearer than the farthest before, then ``leave_distance``
+  farther again); the repetition ends at the frame nearest that pose, and the next one
+  starts there.
 
-Gating on the alignment's progress is what keeps a movement that passes its rest pose
-half-way (ELK: one arm, back to the middle, the other arm) in one repetition.
+"Gone most of the way" is the online alignment's progress or, when that lags, the progress
+of the alignment the repetition would be scored with if it ended at that nearest frame (the
+offline open-end DTW, asked only at such a return). The online alignment keeps a narrow
+band and cannot skip a part of the ideal movement the patient leaves out (a shallower trunk
+rotation never reaches the experts' held extreme), so on continuous movements it can stall
+for a whole cycle; the offline alignment sees the cycle whole. Gating on progress is what
+keeps a movement that passes its rest pose half-way (ELK: one arm, back to the middle, the
+other arm) in one repetition: aligned, the first half reaches only the middle of the ideal.
 
 Offline (``split_cycles``): cut a recording at the prominent minima of a 1-D phase signal
 (e.g. the projection on the main direction of motion), for learning from recordings that
@@ -97,8 +105,8 @@ class RepetitionFinder:
         min_progress: fraction of the ideal movement the alignment must have reached before
             a repetition may end.
         rest_frames: still frames that end a repetition.
-        leave_distance: how far (geodesic distance) the pose must move away again from its
-            nearest approach to the final pose to end a back-to-back repetition.
+        leave_distance: how much nearer to the final pose (geodesic distance) than the
+            farthest before, then farther again, the pose must come for a back-to-back end.
         max_frames: a repetition running longer is abandoned (the patient did something
             else).
     """
@@ -122,28 +130,32 @@ class RepetitionFinder:
         self._earliest = earliest  # a new repetition cannot start before the last one's end
         self._still = 0
         self._was_moving = True  # a stream that starts in motion waits for rest first
-        self._nearest = np.inf
-        self._nearest_frame = -1
+        self._forget_return()
 
     def begin(self, frame: int) -> None:
         """Start a repetition at ``frame`` (used after a back-to-back end)."""
         self.active = True
         self.start = frame
         self._still = 0
-        self._nearest = np.inf
-        self._nearest_frame = -1
+        self._forget_return()
 
     def push(self, frame: int, motion: float | Callable[[], float], progress: float = 0.0,
              end_distance: float = np.inf,
-             match_progress: Callable[[], float] | None = None) -> list[RepetitionBoundary]:
+             match_progress: Callable[[], float] | None = None,
+             aligned_progress: Callable[[int], float] | None = None
+             ) -> list[RepetitionBoundary]:
         """One frame: its index, its motion value (or a function computing it, called only
         when it matters: waiting for a start, or near the end of a repetition), and, while a
         repetition is active, the alignment's progress (0..1), the pose's distance to the
-        ideal final pose and, optionally, a function giving the progress of the ideal pose
-        that best matches the current pose, ahead of the alignment (asked only when the
-        patient has rested ``rest_frames`` near the final pose while the alignment lags: a
-        poorly done movement loses the alignment, and resting in the final pose still ends
-        it)."""
+        ideal final pose and, optionally:
+
+        - ``match_progress``: the progress of the ideal pose that best matches the current
+          pose, ahead of the alignment (asked only when the patient has rested
+          ``rest_frames`` near the final pose while the alignment lags: a poorly done
+          movement loses the alignment, and resting in the final pose still ends it);
+        - ``aligned_progress``: the progress the repetition's final alignment reaches if the
+          repetition ends at a given frame (asked only when the pose has come back to the
+          final pose and left it again while the alignment lags)."""
         value = motion if callable(motion) else (lambda: motion)
         if not self.active:
             moving = value() > self.threshold
@@ -156,6 +168,14 @@ class RepetitionFinder:
             return events
         if frame - self.start + 1 > self.max_frames:
             return self._close("abandon", frame)
+        nearest = self._returned(frame, end_distance)
+        if nearest is not None:
+            if progress >= self.min_progress or (
+                    aligned_progress is not None
+                    and aligned_progress(nearest) >= self.min_progress):
+                return self._back_to_back(nearest)
+            # A pass near the final pose in the middle of the movement: wait for the next.
+            self._forget_return(frame, end_distance)
         if progress < self.min_progress:
             # The alignment lags, but the patient rests near the final pose, and that pose
             # is where the ideal movement ends, not a posture of its middle.
@@ -167,19 +187,35 @@ class RepetitionFinder:
                     and match_progress() >= self.min_progress):
                 return self._close("end", frame)
             return []
-        moving = value() > self.threshold
-        self._still = 0 if moving else self._still + 1
+        self._still = 0 if value() > self.threshold else self._still + 1
         if self._still >= self.rest_frames:
             return self._close("end", frame)
-        if end_distance < self._nearest:
-            self._nearest, self._nearest_frame = end_distance, frame
-        elif end_distance > self._nearest + self.leave_distance and moving:
-            end = self._nearest_frame
-            events = self._close("end", end)
-            self.begin(end + 1)
-            events.append(RepetitionBoundary("start", end + 1))
-            return events
         return []
+
+    def _returned(self, frame: int, end_distance: float) -> int | None:
+        """Follow the pose's distance to the final pose; once it has come back
+        (``leave_distance`` nearer than the farthest before) and left again
+        (``leave_distance`` farther than its nearest), the frame of that nearest approach."""
+        if (self._farthest - self._nearest >= self.leave_distance
+                and end_distance >= self._nearest + self.leave_distance):
+            return self._nearest_frame
+        if end_distance > self._farthest:
+            self._farthest, self._nearest, self._nearest_frame = (end_distance, end_distance,
+                                                                  frame)
+        elif end_distance < self._nearest:
+            self._nearest, self._nearest_frame = end_distance, frame
+        return None
+
+    def _forget_return(self, frame: int = -1, end_distance: float = -np.inf) -> None:
+        """Follow the distance to the final pose anew from ``frame``."""
+        self._farthest = self._nearest = end_distance
+        self._nearest_frame = frame
+
+    def _back_to_back(self, end: int) -> list[RepetitionBoundary]:
+        """End the repetition at frame ``end`` and start the next one right after it."""
+        events = self._close("end", end)
+        self.begin(end + 1)
+        return events + [RepetitionBoundary("start", end + 1)]
 
     def finish(self, frame: int, progress: float,
                match_progress: Callable[[], float] | None = None) -> list[RepetitionBoundary]:
