@@ -333,8 +333,9 @@ class LiveAssessor:
     def _aligned_progress(self, end: int) -> float:
         """Progress the repetition's final alignment (``_final_alignment``'s open-end DTW)
         reaches if the repetition ends at frame ``end``: O(frames x ideal steps), asked
-        about once per cycle of the movement."""
-        rows = self._rows(self._rep_first, end)
+        about once per cycle of the movement. While the frames after a start are caught up,
+        the finder's frame runs ahead of the last one aligned: no cost row beyond it yet."""
+        rows = self._rows(self._rep_first, min(end, self._rep_last))
         path = dtw.align_costs(self._cost_rows[rows], self.model.band, open_end=True).path
         return float(path[-1, 1]) / (len(self.model.ideal_times) - 1)
 
