@@ -61,16 +61,53 @@ CANONICAL_BONES: tuple[tuple[Joint, Joint, float, tuple[Joint, Joint]], ...] = (
 )
 
 
+def _bone_chains() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``CANONICAL_BONES`` as index arrays, so that a frame's skeleton is redrawn in a few
+    numpy calls: each bone's pair (from, to), and the root-to-leaf chains of bones (row
+    ``len(CANONICAL_BONES)`` of the bones stands for the root's zero, which starts every
+    chain and pads the short ones), with each ``FEATURE_JOINTS`` joint's (chain, depth)."""
+    pairs = np.array([[int(a), int(b)] for *_, (a, b) in CANONICAL_BONES])
+    bone_of = {joint: n for n, (joint, *_) in enumerate(CANONICAL_BONES)}
+    parent_of = {joint: parent for joint, parent, *_ in CANONICAL_BONES}
+    parents = set(parent_of.values())
+    chains = []
+    for leaf in (j for j in bone_of if j not in parents):
+        chain = [leaf]
+        while chain[-1] in bone_of:
+            chain.append(parent_of[chain[-1]])
+        chains.append(chain[::-1])  # root first
+    depth = max(len(c) for c in chains)
+    zero = len(CANONICAL_BONES)
+    bones = np.array([[zero] + [bone_of[j] for j in c[1:]] + [zero] * (depth - len(c))
+                      for c in chains])
+    place = {j: (n, d) for n, c in reversed(list(enumerate(chains))) for d, j in enumerate(c)}
+    chain, at = np.array([place[j] for j in FEATURE_JOINTS]).T
+    return pairs, bones, chain, at
+
+
+_BONE_PAIRS, _CHAIN_BONES, _JOINT_CHAIN, _JOINT_DEPTH = _bone_chains()
+_BONE_LENGTHS = np.array([[length] for _, _, length, _ in CANONICAL_BONES])
+_FEATURE_INDEX = np.array([int(j) for j in FEATURE_JOINTS])  # plain ints: no IntEnum list
+
+
+def _norms(v: np.ndarray) -> np.ndarray:
+    """Euclidean norms over the last axis, kept: ``np.linalg.norm(v, axis=-1,
+    keepdims=True)``'s own arithmetic without its Python overhead."""
+    return np.sqrt(np.add.reduce(v * v, axis=-1, keepdims=True))
+
+
 def canonical_positions(positions: np.ndarray) -> np.ndarray:
     """(T, 25, 3) positions -> (T, 11, 3) ``FEATURE_JOINTS`` positions relative to
-    SpineShoulder on the canonical skeleton (``CANONICAL_BONES``), in spine lengths."""
+    SpineShoulder on the canonical skeleton (``CANONICAL_BONES``), in spine lengths.
+
+    Every bone at once, each joint the sum of its chain's bones from the root, in the
+    chain's order (a cumulative sum): the same additions as redrawing bone by bone."""
     p = np.asarray(positions, dtype=float)
-    out = {Joint.SpineShoulder: np.zeros(p.shape[:-2] + (3,))}
-    for joint, parent, length, (a, b) in CANONICAL_BONES:
-        v = p[..., b, :] - p[..., a, :]
-        v = v / np.maximum(np.linalg.norm(v, axis=-1, keepdims=True), 1e-9)
-        out[joint] = out[parent] + length * v
-    return np.stack([out[j] for j in FEATURE_JOINTS], axis=-2)
+    v = p[..., _BONE_PAIRS[:, 1], :] - p[..., _BONE_PAIRS[:, 0], :]
+    v = v / np.maximum(_norms(v), 1e-9)
+    scaled = np.concatenate([_BONE_LENGTHS * v, np.zeros(v.shape[:-2] + (1, 3))], axis=-2)
+    drawn = np.cumsum(scaled[..., _CHAIN_BONES, :], axis=-2)  # (..., chain, depth, 3)
+    return drawn[..., _JOINT_CHAIN, _JOINT_DEPTH, :]
 
 
 def spine_length(positions: np.ndarray) -> np.ndarray:
@@ -123,8 +160,8 @@ def pose_features(positions: np.ndarray, orientations: np.ndarray,
     if single:
         p, q = p[None], q[None]
     yaw = body_yaw(p) if yaw is None else yaw
-    quat = q[:, list(FEATURE_JOINTS)]
-    quat = quat / np.maximum(np.linalg.norm(quat, axis=-1, keepdims=True), 1e-12)
+    quat = q[:, _FEATURE_INDEX]
+    quat = quat / np.maximum(_norms(quat), 1e-12)
     rel, quat = face_sensor(canonical_positions(p), quat, yaw)
     if reference is None:
         # First frame in the w >= 0 hemisphere, then each frame near the previous one.

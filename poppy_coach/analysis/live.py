@@ -124,6 +124,8 @@ _SPINE = BODY_PART_NAMES.index("spine")
 _HIP_LEFT, _HIP_RIGHT = int(Joint.HipLeft), int(Joint.HipRight)
 _HIPS = np.array([_HIP_LEFT, _HIP_RIGHT])
 _XZ = np.array([0, 2])
+_NONE_OCCLUDED = np.zeros(len(BODY_PART_NAMES), dtype=bool)
+_NONE_OCCLUDED.flags.writeable = False  # shared by every frame where nothing is lost
 
 
 class LiveAssessor:
@@ -205,6 +207,9 @@ class LiveAssessor:
         self._ring = n
         self._times = np.zeros(n)
         self._poses = np.zeros((n, ideal.shape[1]))
+        # The aligned frames' poses with the trunk relative to the repetition's rest, taken
+        # once in _align for the cost row, the segment scores and the repetition's end.
+        self._relative = np.zeros((n, ideal.shape[1]))
         self._occluded = np.zeros((n, len(BODY_PART_NAMES)), dtype=bool)
         self._frame_scores = np.zeros((n, len(LEVELS)))
         self._ideal_index = np.zeros(n, dtype=int)
@@ -276,17 +281,17 @@ class LiveAssessor:
         lost = s < self._lost_below
         no_orientation = np.add.reduce(q * q, axis=-1) < 0.25  # |q| < 0.5
         lost |= no_orientation  # hold it too
-        fresh = ~lost | ~self._seen
-        self._held_positions[fresh] = p[fresh]
-        # A joint never seen with an orientation keeps the identity rather than a zero
-        # quaternion, which no geodesic can reach.
-        oriented = fresh & ~no_orientation
-        self._held_orientations[oriented] = q[oriented]
-        self._seen |= ~lost
-        occluded = lost[_PART_JOINTS].any(axis=1)
+        if lost.any():
+            occluded = self._hold(p, q, lost, no_orientation)
+            facing = not occluded[_SPINE] and not lost[_HIPS].any()
+        else:  # the usual frame: every joint fresh, nothing held (the same values)
+            np.copyto(self._held_positions, p)
+            np.copyto(self._held_orientations, q)
+            self._seen[:] = True
+            occluded, facing = _NONE_OCCLUDED, True
         held = self._held_positions
         k = self._n_body % _BODY_FRAMES
-        if not occluded[_SPINE] and not lost[_HIPS].any():
+        if facing:
             # Running facing, as features.pose_features estimates it over a whole recording
             # (circular mean of the hip line's yaw).
             hips = held[_HIP_RIGHT] - held[_HIP_LEFT]
@@ -300,6 +305,19 @@ class LiveAssessor:
                              yaw=self._yaw)
         self._last_pose = pose
         return pose, occluded
+
+    def _hold(self, p: np.ndarray, q: np.ndarray, lost: np.ndarray,
+              no_orientation: np.ndarray) -> np.ndarray:
+        """Keep the last tracked position and orientation of the ``lost`` joints; the body
+        parts occluded."""
+        fresh = ~lost | ~self._seen
+        self._held_positions[fresh] = p[fresh]
+        # A joint never seen with an orientation keeps the identity rather than a zero
+        # quaternion, which no geodesic can reach.
+        oriented = fresh & ~no_orientation
+        self._held_orientations[oriented] = q[oriented]
+        self._seen |= ~lost
+        return lost[_PART_JOINTS].any(axis=1)
 
     def _start_motion(self) -> None:
         rate = self._frame_rate
@@ -355,7 +373,7 @@ class LiveAssessor:
     def _align(self, i: int) -> list[LiveEvent]:
         """Add frame i to the repetition: alignment, scores, deviation, segment events."""
         k = i % self._ring
-        pose = self._poses[k] - self._rest
+        pose = np.subtract(self._poses[k], self._rest, out=self._relative[k])
         self._cost_rows[k] = self._distances.row(pose[self._aligned])
         self._aligning = i
         j = self._dtw.push(pose)
@@ -418,10 +436,6 @@ class LiveAssessor:
     def _rows(self, first: int, last: int) -> np.ndarray:
         return np.arange(first, last + 1) % self._ring
 
-    def _relative(self, rows: np.ndarray) -> np.ndarray:
-        """The poses of ``rows``, the trunk relative to the repetition's rest (as offline)."""
-        return self._poses[rows] - self._rest
-
     def _hidden(self, rows: np.ndarray, level: int) -> np.ndarray | None:
         """Frames where the level's joints were occluded, to leave out; None when too few
         clean frames would be left (then all are kept)."""
@@ -453,7 +467,7 @@ class LiveAssessor:
             return
         rows = self._rows(self._scored_next, last)
         j = self._ideal_index[rows]
-        points = np.concatenate([self.model.ideal_times[j][:, None], self._relative(rows)],
+        points = np.concatenate([self.model.ideal_times[j][:, None], self._relative[rows]],
                                 axis=1)
         self._frame_scores[rows, 0] = (self._segment_scorer.batch(points)[:, 0]
                                        + self._time_terms[j, 0])
@@ -499,7 +513,7 @@ class LiveAssessor:
             return events + self._abandon(end)
         t_end = float(self._times[end % self._ring])
         events += self._close_segment(end, t_end)
-        poses = self._relative(rows)
+        poses = self._relative[rows]
         scored = self._final_alignment(rows, poses)
         # The global percent is the parts' mean: the joint level's own is not needed here.
         percents = with_global_of_parts({lv: self._final_percent(rows, scored, n)

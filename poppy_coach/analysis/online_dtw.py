@@ -51,6 +51,10 @@ class OnlineDTW:
         self.cost = cost
         self.width = min(int(width), self.n_reference)
         self.lag = self.width // 4 if lag is None else int(np.clip(lag, 0, self.width - 1))
+        # Per push, what depends only on the band's width: the path weights' offsets
+        # (i + j + 2 at reference frame j) and the previous column's buffer.
+        self._steps = np.arange(self.n_reference) + 2
+        self._prev = np.empty(self.width + 1)
         self.reset()
 
     @property
@@ -69,7 +73,7 @@ class OnlineDTW:
     def push(self, frame: np.ndarray) -> int:
         """Add one stream frame; returns the reference frame it is aligned to."""
         m, w = self.n_reference, self.width
-        lo = int(np.clip(self.position - self.lag, self._lo, m - w))
+        lo = min(max(self.position - self.lag, self._lo), m - w)  # np.clip's, on ints
         local = np.asarray(self.cost(frame, lo, lo + w), dtype=float)
         if self.n_frames == 0:
             # First column: the path starts at (0, 0) and can only go up (vertical steps).
@@ -78,7 +82,7 @@ class OnlineDTW:
             column = self._next_column(lo, local)
         self._lo, self._column = lo, column
         i = self.n_frames
-        normalised = column / (i + np.arange(lo, lo + w) + 2)
+        normalised = column / (i + self._steps[lo:lo + w])
         best = int(np.argmin(normalised))
         self.position = lo + best
         self.path_cost = float(normalised[best])
@@ -88,7 +92,8 @@ class OnlineDTW:
     def _next_column(self, lo: int, local: np.ndarray) -> np.ndarray:
         """The band's column for a new frame, from the previous column (inf outside its band)."""
         w = self.width
-        prev = np.full(w + 1, np.inf)  # prev[k] = previous column at reference frame lo + k - 1
+        prev = self._prev  # prev[k] = previous column at reference frame lo + k - 1
+        prev.fill(np.inf)
         plo, pcol = self._lo, self._column
         # Overlap of the previous band [plo, plo + w) with [lo - 1, lo + w).
         a, b = max(plo, lo - 1), min(plo + w, lo + w)
