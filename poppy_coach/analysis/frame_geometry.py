@@ -49,9 +49,12 @@ class _BlockProduct:
         # conjugate: the product with conj(q_j) instead, from q itself (one operation less).
         self._sign = (sign[i, k] * (_CONJ[L_INDEX[i, k]] if conjugate else 1.0)).ravel()
         self.matrix = np.zeros((4 * n_joints, 4 * n_joints))
+        # One flat index into the matrix: a 1-D fancy assignment costs less than a 2-D one.
+        self._flat = self.matrix.reshape(-1)
+        self._at = self._rows * (4 * n_joints) + self._cols
 
     def set(self, q_flat: np.ndarray) -> np.ndarray:
-        self.matrix[self._rows, self._cols] = q_flat[self._src] * self._sign
+        self._flat[self._at] = q_flat[self._src] * self._sign
         return self.matrix
 
 
@@ -168,7 +171,7 @@ class WindowMean:
         self._expo = np.empty((self._n_joints, 4))
 
     def _logs(self, q: np.ndarray, mu_q: np.ndarray) -> np.ndarray:
-        """(W, 4J) quaternions -> (W, J, 3) Log at mu (J, 4)."""
+        """(W, 4J) quaternions -> (W, J, 3) Log at mu ((J, 4) or flat)."""
         r = q @ self._left_conj.set(mu_q.reshape(-1))
         return _s3_log_of_products(r.reshape(len(q), self._n_joints, 4))
 
@@ -184,29 +187,32 @@ class WindowMean:
         e = points[:, lay.e_amb]
         e_mean = e.mean(axis=0)  # the Euclidean factors' mean, exactly
         e2 = np.einsum("we,we->w", e - e_mean, e - e_mean)
-        mu_q = start[lay.q_amb].copy()
+        mu_q = start[self._q_flat]  # flat (4J,), a copy
         ue = e_mean - start[lay.e_amb]
         logs = None
         ue2 = float(ue @ ue)
         inv_w = 1.0 / len(points)
         expo = self._expo
+        # In place where it can be: on these small arrays numpy's call overhead is the cost.
         for _ in range(max_iter):
             logs = self._logs(q, mu_q)  # (W, J, 3)
-            uq = np.add.reduce(logs, axis=0) * inv_w  # (J, 3)
+            uq = np.add.reduce(logs, axis=0)
+            uq *= inv_w  # (J, 3)
             theta2 = np.einsum("ji,ji->j", uq, uq)
-            if float(theta2.sum()) + ue2 < tol:
+            if float(np.add.reduce(theta2)) + ue2 < tol:
                 break
             ue2 = 0.0  # the Euclidean part is at its mean after one step
             theta = np.sqrt(theta2)
-            expo[:, 0] = np.cos(theta)
-            expo[:, 1:] = uq * np.divide(np.sin(theta), theta, out=np.ones_like(theta),
-                                         where=theta > 1e-12)[:, None]
-            mu_q = (expo.reshape(-1) @ self._left.set(mu_q.reshape(-1))).reshape(-1, 4)
-            mu_q /= np.sqrt(np.einsum("ja,ja->j", mu_q, mu_q))[:, None]
+            np.cos(theta, out=expo[:, 0])
+            sinc = np.divide(np.sin(theta), theta, out=np.ones_like(theta), where=theta > 1e-12)
+            np.multiply(uq, sinc[:, None], out=expo[:, 1:])
+            mu_q = expo.reshape(-1) @ self._left.set(mu_q)
+            joints = mu_q.reshape(-1, 4)  # a view: normalised in place
+            joints /= np.sqrt(np.einsum("ja,ja->j", joints, joints))[:, None]
             logs = None
         # The Euclidean part is e_mean (when the loop stops at once, the start is within tol).
         mean = np.empty_like(start)
-        mean[lay.q_amb] = mu_q
+        mean[self._q_flat] = mu_q
         mean[lay.e_amb] = e_mean
         if logs is None:  # max_iter reached: the tangent vectors are not at the mean
             return mean, self.dist(points, mean)
@@ -230,6 +236,7 @@ class FrameScorer:
 
     def __init__(self, gmm: RiemannianGMM, subsets: dict[str, Sequence[int] | None]):
         self._log = BaseLog(gmm.manifold_, gmm.means_)
+        self._q_flat = self._log.layout.q_amb.ravel()
         self._parts = []
         for name, factors in subsets.items():
             marginal = gmm.marginal(factors)
@@ -245,7 +252,7 @@ class FrameScorer:
         lay = self._log.layout
         points = np.asarray(points, dtype=float)
         length = len(points)
-        q = points[:, lay.q_amb.ravel()]
+        q = points[:, self._q_flat]
         v = np.empty((self._log.n, length, lay.tangent_dim))  # (K, L, tangent)
         r = np.matmul(q, self._left_conj_means).reshape(self._log.n, length, -1, 4)
         v[:, :, lay.q_tan] = _s3_log_of_products(r)
