@@ -122,10 +122,7 @@ _PART_JOINTS = np.array([[int(j) for j in (BODY_PARTS[p] * 2)[:4]] for p in BODY
 _SPINE = BODY_PART_NAMES.index("spine")
 # Plain ints: indexing or comparing with IntEnum members costs microseconds per frame.
 _HIP_LEFT, _HIP_RIGHT = int(Joint.HipLeft), int(Joint.HipRight)
-_HIPS = np.array([_HIP_LEFT, _HIP_RIGHT])
 _XZ = np.array([0, 2])
-_NONE_OCCLUDED = np.zeros(len(BODY_PART_NAMES), dtype=bool)
-_NONE_OCCLUDED.flags.writeable = False  # shared by every frame where nothing is lost
 
 
 class LiveAssessor:
@@ -277,27 +274,20 @@ class LiveAssessor:
     def _pose(self, positions, orientations, tracking) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(positions, dtype=float)  # the wire's float32, converted once here
         q = np.asarray(orientations, dtype=float)
-        s = np.asarray(tracking)
-        lost = s < self._lost_below
-        no_orientation = np.add.reduce(q * q, axis=-1) < 0.25  # |q| < 0.5
+        # Unit or zero (checked where frames enter): einsum's rounding cannot cross 0.25.
+        no_orientation = np.einsum("ij,ij->i", q, q) < 0.25  # |q| < 0.5
+        lost = np.asarray(tracking) < self._lost_below
         lost |= no_orientation  # hold it too
-        if lost.any():
-            occluded = self._hold(p, q, lost, no_orientation)
-            facing = not occluded[_SPINE] and not lost[_HIPS].any()
-        else:  # the usual frame: every joint fresh, nothing held (the same values)
-            np.copyto(self._held_positions, p)
-            np.copyto(self._held_orientations, q)
-            self._seen[:] = True
-            occluded, facing = _NONE_OCCLUDED, True
+        occluded = self._hold(p, q, lost, no_orientation)
         held = self._held_positions
         k = self._n_body % _BODY_FRAMES
-        if facing:
+        if not occluded[_SPINE] and not (lost[_HIP_LEFT] or lost[_HIP_RIGHT]):
             # Running facing, as features.pose_features estimates it over a whole recording
             # (circular mean of the hip line's yaw).
             hips = held[_HIP_RIGHT] - held[_HIP_LEFT]
             self._hips[k] = hips[_XZ] / max(float(np.hypot(hips[0], hips[2])), 1e-9)
             self._n_body += 1
-            x, z = self._hips[:min(self._n_body, _BODY_FRAMES)].sum(axis=0)
+            x, z = np.add.reduce(self._hips[:min(self._n_body, _BODY_FRAMES)], axis=0)
             self._yaw = float(np.arctan2(z, x))
         if self._yaw is None:
             self._yaw = body_yaw(p)
@@ -308,16 +298,18 @@ class LiveAssessor:
 
     def _hold(self, p: np.ndarray, q: np.ndarray, lost: np.ndarray,
               no_orientation: np.ndarray) -> np.ndarray:
-        """Keep the last tracked position and orientation of the ``lost`` joints; the body
-        parts occluded."""
-        fresh = ~lost | ~self._seen
-        self._held_positions[fresh] = p[fresh]
+        """Keep the last tracked position and orientation of the ``lost`` joints (a frame
+        always has some: Kinect's end joints carry no orientation); the body parts
+        occluded."""
+        fresh = ~lost
+        fresh |= ~self._seen
+        np.copyto(self._held_positions, p, where=fresh[:, None])
         # A joint never seen with an orientation keeps the identity rather than a zero
         # quaternion, which no geodesic can reach.
-        oriented = fresh & ~no_orientation
-        self._held_orientations[oriented] = q[oriented]
+        fresh &= ~no_orientation
+        np.copyto(self._held_orientations, q, where=fresh[:, None])
         self._seen |= ~lost
-        return lost[_PART_JOINTS].any(axis=1)
+        return np.logical_or.reduce(lost[_PART_JOINTS], axis=1)
 
     def _start_motion(self) -> None:
         rate = self._frame_rate

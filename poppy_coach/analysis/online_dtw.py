@@ -55,6 +55,7 @@ class OnlineDTW:
         # (i + j + 2 at reference frame j) and the previous column's buffer.
         self._steps = np.arange(self.n_reference) + 2
         self._prev = np.empty(self.width + 1)
+        self._shifted = np.zeros(self.width)  # [0, cumsum[:-1]]: its 0 set once here
         self.reset()
 
     @property
@@ -83,7 +84,7 @@ class OnlineDTW:
         self._lo, self._column = lo, column
         i = self.n_frames
         normalised = column / (i + self._steps[lo:lo + w])
-        best = int(np.argmin(normalised))
+        best = int(normalised.argmin())
         self.position = lo + best
         self.path_cost = float(normalised[best])
         self.n_frames += 1
@@ -104,9 +105,11 @@ class OnlineDTW:
         entry = np.minimum(horizontal, diagonal)
         # Vertical steps inside the column, D[j] = local[j] + min(entry[j], D[j-1]), as a
         # min-plus prefix scan: D[j] = C[j] + min_{k <= j} (entry[k] - C[k-1]), C = cumsum.
-        c = np.cumsum(local)
-        shifted = np.concatenate(([0.0], c[:-1]))
-        return c + np.minimum.accumulate(entry - shifted)
+        c = np.add.accumulate(local)  # np.cumsum's
+        shifted = self._shifted
+        shifted[1:] = c[:-1]
+        entry -= shifted
+        return c + np.minimum.accumulate(entry)
 
 
 def geodesic_cost(manifold: ProductManifold, reference: np.ndarray) -> Cost:

@@ -60,7 +60,7 @@ def from_matrix(m: np.ndarray) -> np.ndarray:
 def sign_align(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
     """Flip each quaternion (..., 4) into the hemisphere of ``reference`` (broadcastable)."""
     q = np.asarray(q, dtype=float)
-    dot = np.sum(q * reference, axis=-1, keepdims=True)
+    dot = np.add.reduce(q * reference, axis=-1, keepdims=True)  # np.sum's, less overhead
     return np.where(dot < 0, -q, q)
 
 
