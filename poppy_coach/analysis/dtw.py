@@ -105,15 +105,15 @@ def accumulate(cost: np.ndarray, band: float = DEFAULT_BAND, open_end: bool = Fa
     lo, hi = band_limits(n, m, band, open_end)
     d = np.full((n, m), np.inf)
     prev = np.full(m + 1, np.inf)  # prev[j + 1] = D[i-1, j]; prev[0] = D[i-1, -1] = inf
-    for i in range(n):
-        a_, b_ = lo[i], hi[i]
+    # Plain ints and ufunc methods in this loop, once per row: on such short rows numpy's
+    # wrappers and slicing by numpy ints cost more than the arithmetic.
+    for i, a_, b_ in zip(range(n), lo.tolist(), hi.tolist()):
         c = cost[i, a_:b_]
         a = c + np.minimum(prev[a_ + 1:b_ + 1], prev[a_:b_])
         if i == 0:
             a[0] = c[0]  # the path starts at (0, 0)
-        s = np.cumsum(c)
+        s = np.add.accumulate(c)  # np.cumsum's
         d[i, a_:b_] = s + np.minimum.accumulate(a - s)
-        prev = np.full(m + 1, np.inf)
         prev[1:] = d[i]
     return d
 
@@ -143,9 +143,15 @@ def backtrack(d: np.ndarray, end: int | None = None) -> np.ndarray:
         elif j == 0:
             i -= 1
         else:
-            options = (d[i - 1, j - 1], d[i - 1, j], d[i, j - 1])
-            step = int(np.argmin(options))
-            i, j = (i - 1, j - 1) if step == 0 else (i - 1, j) if step == 1 else (i, j - 1)
+            # np.argmin of the three (the first least one; costs are never NaN), compared
+            # as floats: an array per step cost most of the backtrack.
+            diagonal, up, left = float(d[i - 1, j - 1]), float(d[i - 1, j]), float(d[i, j - 1])
+            if diagonal <= up and diagonal <= left:
+                i, j = i - 1, j - 1
+            elif up <= left:
+                i -= 1
+            else:
+                j -= 1
         path.append((i, j))
     return np.array(path[::-1])
 
