@@ -185,7 +185,7 @@ class WindowMean:
         lay = self.layout
         q = points[:, self._q_flat]
         e = points[:, lay.e_amb]
-        e_mean = e.mean(axis=0)  # the Euclidean factors' mean, exactly
+        e_mean = np.add.reduce(e, axis=0) / len(e)  # the Euclidean factors' mean (e.mean's)
         e2 = np.einsum("we,we->w", e - e_mean, e - e_mean)
         mu_q = start[self._q_flat]  # flat (4J,), a copy
         ue = e_mean - start[lay.e_amb]

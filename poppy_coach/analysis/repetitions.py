@@ -76,7 +76,14 @@ class OnlineMotionValue:
         poses = self._buffer
         _, distances = self._fast.mean_and_distances(poses, poses[(n - w + w // 2) % w],
                                                      _KARCHER_TOL, _KARCHER_STEPS)
-        return float(np.std(distances))
+        return _std(distances)
+
+
+def _std(x: np.ndarray) -> float:
+    """np.std of a 1-D array, by its own steps (mean, squared deviations, their mean) without
+    its Python layers: the same value to the bit, at a fraction of the cost per frame."""
+    deviations = x - np.add.reduce(x) / len(x)
+    return float(np.sqrt(np.add.reduce(deviations * deviations) / len(x)))
 
 
 @dataclass(frozen=True)
