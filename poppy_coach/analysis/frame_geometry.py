@@ -240,7 +240,9 @@ class FrameScorer:
         self._parts = []
         for name, factors in subsets.items():
             marginal = gmm.marginal(factors)
-            self._parts.append((name, marginal.tangent, marginal.precision_factors,
+            # The GMM's factors are transposed views: matmul copied them on every call.
+            self._parts.append((name, marginal.tangent,
+                                np.ascontiguousarray(marginal.precision_factors),
                                 marginal.log_normalisers))
         # Log at the means: conj(mu_k) * x = x @ L(conj mu_k), one fixed matrix per k,
         # stacked (K, 4J, 4J) so that all K products are one matmul call.
