@@ -37,17 +37,18 @@ class _BlockProduct:
 
     One BLAS product of all N points and J joints replaces N*J small products; the matrix
     is filled in place from q with one gather (numpy overhead, not arithmetic, is the cost).
+    The "left" matrix's transpose is the product with conj(q_j) (L(conj a) = L(a)^T, entry
+    by entry the same numbers).
     """
 
-    def __init__(self, n_joints: int, side: str, conjugate: bool = False):
+    def __init__(self, n_joints: int, side: str):
         sign = L_SIGN if side == "left" else _SIGN_R
         j, i, k = np.meshgrid(np.arange(n_joints), np.arange(4), np.arange(4), indexing="ij")
         # M[4j + k, 4j + i] = P(q_j)[i, k]: the transpose of the block-diagonal product matrix.
         self._rows = (4 * j + k).ravel()
         self._cols = (4 * j + i).ravel()
         self._src = (4 * j + L_INDEX[i, k]).ravel()
-        # conjugate: the product with conj(q_j) instead, from q itself (one operation less).
-        self._sign = (sign[i, k] * (_CONJ[L_INDEX[i, k]] if conjugate else 1.0)).ravel()
+        self._sign = sign[i, k].ravel()
         self.matrix = np.zeros((4 * n_joints, 4 * n_joints))
         # One flat index into the matrix: a 1-D fancy assignment costs less than a 2-D one.
         self._flat = self.matrix.reshape(-1)
@@ -167,12 +168,12 @@ class WindowMean:
         self._q_flat = lay.q_amb.ravel()
         self._n_joints = len(lay.q_amb)
         self._left = _BlockProduct(self._n_joints, "left")
-        self._left_conj = _BlockProduct(self._n_joints, "left", conjugate=True)
         self._expo = np.empty((self._n_joints, 4))
 
-    def _logs(self, q: np.ndarray, mu_q: np.ndarray) -> np.ndarray:
-        """(W, 4J) quaternions -> (W, J, 3) Log at mu ((J, 4) or flat)."""
-        r = q @ self._left_conj.set(mu_q.reshape(-1))
+    def _logs(self, q: np.ndarray, left: np.ndarray) -> np.ndarray:
+        """(W, 4J) quaternions -> (W, J, 3) Log at mu, from mu's left product matrix
+        (``_BlockProduct.set``): conj(mu) * x by its transpose."""
+        r = q @ left.T
         return _s3_log_of_products(r.reshape(len(q), self._n_joints, 4))
 
     def mean(self, points: np.ndarray, start: np.ndarray, tol: float, max_iter: int) -> np.ndarray:
@@ -195,7 +196,8 @@ class WindowMean:
         expo = self._expo
         # In place where it can be: on these small arrays numpy's call overhead is the cost.
         for _ in range(max_iter):
-            logs = self._logs(q, mu_q)  # (W, J, 3)
+            left = self._left.set(mu_q)  # for the Log at mu and the step from mu
+            logs = self._logs(q, left)  # (W, J, 3)
             uq = np.add.reduce(logs, axis=0)
             uq *= inv_w  # (J, 3)
             theta2 = np.einsum("ji,ji->j", uq, uq)
@@ -206,7 +208,7 @@ class WindowMean:
             np.cos(theta, out=expo[:, 0])
             sinc = np.divide(np.sin(theta), theta, out=np.ones_like(theta), where=theta > 1e-12)
             np.multiply(uq, sinc[:, None], out=expo[:, 1:])
-            mu_q = expo.reshape(-1) @ self._left.set(mu_q)
+            mu_q = expo.reshape(-1) @ left
             joints = mu_q.reshape(-1, 4)  # a view: normalised in place
             joints /= np.sqrt(np.einsum("ja,ja->j", joints, joints))[:, None]
             logs = None
@@ -221,7 +223,7 @@ class WindowMean:
     def dist(self, points: np.ndarray, base: np.ndarray) -> np.ndarray:
         """(W,) geodesic distances of points (W, ambient) to one base."""
         lay = self.layout
-        vq = self._logs(points[:, self._q_flat], base[lay.q_amb])
+        vq = self._logs(points[:, self._q_flat], self._left.set(base[self._q_flat]))
         ve = points[:, lay.e_amb] - base[lay.e_amb]
         return np.sqrt(np.einsum("wji,wji->w", vq, vq) + np.einsum("wi,wi->w", ve, ve))
 
