@@ -298,9 +298,9 @@ class LiveAssessor:
 
     def _hold(self, p: np.ndarray, q: np.ndarray, lost: np.ndarray,
               no_orientation: np.ndarray) -> np.ndarray:
-        """Keep the last tracked position and orientation of the ``lost`` joints (a frame
-        always has some: Kinect's end joints carry no orientation); the body parts
-        occluded."""
+        """Keep the last tracked position and orientation of the ``lost`` joints (masked
+        copies: a Kinect frame always has some, its end joints carrying no orientation);
+        the body parts occluded."""
         fresh = ~lost
         fresh |= ~self._seen
         np.copyto(self._held_positions, p, where=fresh[:, None])
