@@ -122,7 +122,6 @@ _PART_JOINTS = np.array([[int(j) for j in (BODY_PARTS[p] * 2)[:4]] for p in BODY
 _SPINE = BODY_PART_NAMES.index("spine")
 # Plain ints: indexing or comparing with IntEnum members costs microseconds per frame.
 _HIP_LEFT, _HIP_RIGHT = int(Joint.HipLeft), int(Joint.HipRight)
-_HIPS = np.array([_HIP_LEFT, _HIP_RIGHT])
 _XZ = np.array([0, 2])
 
 
@@ -205,6 +204,9 @@ class LiveAssessor:
         self._ring = n
         self._times = np.zeros(n)
         self._poses = np.zeros((n, ideal.shape[1]))
+        # The aligned frames' poses with the trunk relative to the repetition's rest, taken
+        # once in _align for the cost row, the segment scores and the repetition's end.
+        self._relative = np.zeros((n, ideal.shape[1]))
         self._occluded = np.zeros((n, len(BODY_PART_NAMES)), dtype=bool)
         self._frame_scores = np.zeros((n, len(LEVELS)))
         self._ideal_index = np.zeros(n, dtype=int)
@@ -272,27 +274,20 @@ class LiveAssessor:
     def _pose(self, positions, orientations, tracking) -> tuple[np.ndarray, np.ndarray]:
         p = np.asarray(positions, dtype=float)  # the wire's float32, converted once here
         q = np.asarray(orientations, dtype=float)
-        s = np.asarray(tracking)
-        lost = s < self._lost_below
-        no_orientation = np.add.reduce(q * q, axis=-1) < 0.25  # |q| < 0.5
+        # Unit or zero (checked where frames enter): einsum's rounding cannot cross 0.25.
+        no_orientation = np.einsum("ij,ij->i", q, q) < 0.25  # |q| < 0.5
+        lost = np.asarray(tracking) < self._lost_below
         lost |= no_orientation  # hold it too
-        fresh = ~lost | ~self._seen
-        self._held_positions[fresh] = p[fresh]
-        # A joint never seen with an orientation keeps the identity rather than a zero
-        # quaternion, which no geodesic can reach.
-        oriented = fresh & ~no_orientation
-        self._held_orientations[oriented] = q[oriented]
-        self._seen |= ~lost
-        occluded = lost[_PART_JOINTS].any(axis=1)
+        occluded = self._hold(p, q, lost, no_orientation)
         held = self._held_positions
         k = self._n_body % _BODY_FRAMES
-        if not occluded[_SPINE] and not lost[_HIPS].any():
+        if not occluded[_SPINE] and not (lost[_HIP_LEFT] or lost[_HIP_RIGHT]):
             # Running facing, as features.pose_features estimates it over a whole recording
             # (circular mean of the hip line's yaw).
             hips = held[_HIP_RIGHT] - held[_HIP_LEFT]
             self._hips[k] = hips[_XZ] / max(float(np.hypot(hips[0], hips[2])), 1e-9)
             self._n_body += 1
-            x, z = self._hips[:min(self._n_body, _BODY_FRAMES)].sum(axis=0)
+            x, z = np.add.reduce(self._hips[:min(self._n_body, _BODY_FRAMES)], axis=0)
             self._yaw = float(np.arctan2(z, x))
         if self._yaw is None:
             self._yaw = body_yaw(p)
@@ -300,6 +295,21 @@ class LiveAssessor:
                              yaw=self._yaw)
         self._last_pose = pose
         return pose, occluded
+
+    def _hold(self, p: np.ndarray, q: np.ndarray, lost: np.ndarray,
+              no_orientation: np.ndarray) -> np.ndarray:
+        """Keep the last tracked position and orientation of the ``lost`` joints (masked
+        copies: a Kinect frame always has some, its end joints carrying no orientation);
+        the body parts occluded."""
+        fresh = ~lost
+        fresh |= ~self._seen
+        np.copyto(self._held_positions, p, where=fresh[:, None])
+        # A joint never seen with an orientation keeps the identity rather than a zero
+        # quaternion, which no geodesic can reach.
+        fresh &= ~no_orientation
+        np.copyto(self._held_orientations, q, where=fresh[:, None])
+        self._seen |= ~lost
+        return np.logical_or.reduce(lost[_PART_JOINTS], axis=1)
 
     def _start_motion(self) -> None:
         rate = self._frame_rate
@@ -364,7 +374,7 @@ class LiveAssessor:
     def _align(self, i: int) -> list[LiveEvent]:
         """Add frame i to the repetition: alignment, scores, deviation, segment events."""
         k = i % self._ring
-        pose = self._poses[k] - self._rest
+        pose = np.subtract(self._poses[k], self._rest, out=self._relative[k])
         self._cost_rows[k] = self._distances.row(pose[self._aligned])
         self._aligning = i
         j = self._dtw.push(pose)
@@ -429,10 +439,6 @@ class LiveAssessor:
     def _rows(self, first: int, last: int) -> np.ndarray:
         return np.arange(first, last + 1) % self._ring
 
-    def _relative(self, rows: np.ndarray) -> np.ndarray:
-        """The poses of ``rows``, the trunk relative to the repetition's rest (as offline)."""
-        return self._poses[rows] - self._rest
-
     def _hidden(self, rows: np.ndarray, level: int) -> np.ndarray | None:
         """Frames where the level's joints were occluded, to leave out; None when too few
         clean frames would be left (then all are kept)."""
@@ -464,7 +470,7 @@ class LiveAssessor:
             return
         rows = self._rows(self._scored_next, last)
         j = self._ideal_index[rows]
-        points = np.concatenate([self.model.ideal_times[j][:, None], self._relative(rows)],
+        points = np.concatenate([self.model.ideal_times[j][:, None], self._relative[rows]],
                                 axis=1)
         self._frame_scores[rows, 0] = (self._segment_scorer.batch(points)[:, 0]
                                        + self._time_terms[j, 0])
@@ -510,7 +516,7 @@ class LiveAssessor:
             return events + self._abandon(end)
         t_end = float(self._times[end % self._ring])
         events += self._close_segment(end, t_end)
-        poses = self._relative(rows)
+        poses = self._relative[rows]
         scored = self._final_alignment(rows, poses)
         # The global percent is the parts' mean: the joint level's own is not needed here.
         percents = with_global_of_parts({lv: self._final_percent(rows, scored, n)

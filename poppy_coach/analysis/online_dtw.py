@@ -51,6 +51,11 @@ class OnlineDTW:
         self.cost = cost
         self.width = min(int(width), self.n_reference)
         self.lag = self.width // 4 if lag is None else int(np.clip(lag, 0, self.width - 1))
+        # Per push, what depends only on the band's width: the path weights' offsets
+        # (i + j + 2 at reference frame j) and the previous column's buffer.
+        self._steps = np.arange(self.n_reference) + 2
+        self._prev = np.empty(self.width + 1)
+        self._shifted = np.zeros(self.width)  # [0, cumsum[:-1]]: its 0 set once here
         self.reset()
 
     @property
@@ -69,7 +74,7 @@ class OnlineDTW:
     def push(self, frame: np.ndarray) -> int:
         """Add one stream frame; returns the reference frame it is aligned to."""
         m, w = self.n_reference, self.width
-        lo = int(np.clip(self.position - self.lag, self._lo, m - w))
+        lo = min(max(self.position - self.lag, self._lo), m - w)  # np.clip's, on ints
         local = np.asarray(self.cost(frame, lo, lo + w), dtype=float)
         if self.n_frames == 0:
             # First column: the path starts at (0, 0) and can only go up (vertical steps).
@@ -78,8 +83,8 @@ class OnlineDTW:
             column = self._next_column(lo, local)
         self._lo, self._column = lo, column
         i = self.n_frames
-        normalised = column / (i + np.arange(lo, lo + w) + 2)
-        best = int(np.argmin(normalised))
+        normalised = column / (i + self._steps[lo:lo + w])
+        best = int(normalised.argmin())
         self.position = lo + best
         self.path_cost = float(normalised[best])
         self.n_frames += 1
@@ -88,7 +93,8 @@ class OnlineDTW:
     def _next_column(self, lo: int, local: np.ndarray) -> np.ndarray:
         """The band's column for a new frame, from the previous column (inf outside its band)."""
         w = self.width
-        prev = np.full(w + 1, np.inf)  # prev[k] = previous column at reference frame lo + k - 1
+        prev = self._prev  # prev[k] = previous column at reference frame lo + k - 1
+        prev.fill(np.inf)
         plo, pcol = self._lo, self._column
         # Overlap of the previous band [plo, plo + w) with [lo - 1, lo + w).
         a, b = max(plo, lo - 1), min(plo + w, lo + w)
@@ -99,9 +105,11 @@ class OnlineDTW:
         entry = np.minimum(horizontal, diagonal)
         # Vertical steps inside the column, D[j] = local[j] + min(entry[j], D[j-1]), as a
         # min-plus prefix scan: D[j] = C[j] + min_{k <= j} (entry[k] - C[k-1]), C = cumsum.
-        c = np.cumsum(local)
-        shifted = np.concatenate(([0.0], c[:-1]))
-        return c + np.minimum.accumulate(entry - shifted)
+        c = np.add.accumulate(local)  # np.cumsum's
+        shifted = self._shifted
+        shifted[1:] = c[:-1]
+        entry -= shifted
+        return c + np.minimum.accumulate(entry)
 
 
 def geodesic_cost(manifold: ProductManifold, reference: np.ndarray) -> Cost:
