@@ -136,6 +136,7 @@ def backtrack(d: np.ndarray, end: int | None = None) -> np.ndarray:
     """(L, 2) optimal path through an accumulated cost matrix, from (0, 0) to the last row
     at column ``end`` (None: the last column)."""
     i, j = d.shape[0] - 1, d.shape[1] - 1 if end is None else int(end)
+    rows = d.tolist()  # Python floats: a step's three comparisons cost less than one argmin
     path = [(i, j)]
     while i > 0 or j > 0:
         if i == 0:
@@ -143,9 +144,8 @@ def backtrack(d: np.ndarray, end: int | None = None) -> np.ndarray:
         elif j == 0:
             i -= 1
         else:
-            # np.argmin of the three (the first least one; costs are never NaN), compared
-            # as floats: an array per step cost most of the backtrack.
-            diagonal, up, left = float(d[i - 1, j - 1]), float(d[i - 1, j]), float(d[i, j - 1])
+            # The first least of (diagonal, up, left), as argmin picks it (no NaN in d).
+            diagonal, up, left = rows[i - 1][j - 1], rows[i - 1][j], rows[i][j - 1]
             if diagonal <= up and diagonal <= left:
                 i, j = i - 1, j - 1
             elif up <= left:

@@ -207,7 +207,9 @@ class RiemannianGMM:
         """Per unit weight, the expected complete log-likelihood of each component (constant
         dropped): -(log|Sigma| + tr(Sigma^-1 S)) / 2 with Sigma^-1 = U U^T."""
         log_det = -2.0 * np.log(np.diagonal(prec_chol, axis1=-2, axis2=-1)).sum(-1)
-        trace = np.einsum("kai,kab,kbi->k", prec_chol, scatter, prec_chol)
+        # tr(U^T S U) as the sum of (S U) * U: one matrix product, where the three-operand
+        # einsum looped over K d^3 terms.
+        trace = np.sum((scatter @ prec_chol) * prec_chol, axis=(1, 2))
         return -0.5 * (log_det + trace)
 
     def _sphere_floor(self) -> float:

@@ -84,6 +84,8 @@ def _log_scale(w: np.ndarray, nv: np.ndarray) -> np.ndarray:
     w = w * sign
     theta = np.arctan2(nv, w)
     small = nv < 1e-12
+    if not small.any():  # the usual case: the same values without the guards' passes
+        return sign * (theta / nv)
     return sign * np.where(small, 1.0 / np.where(small & (w > 0), w, 1.0),
                            theta / np.where(small, 1.0, nv))
 
