@@ -267,9 +267,12 @@ class ProductManifold:
 
     def _assemble(self, eu: np.ndarray, s3: np.ndarray, order: np.ndarray) -> np.ndarray:
         """Join per-kind results (..., n_eu) and (..., J, k) into factor order."""
-        lead = np.broadcast_shapes(eu.shape[:-1], s3.shape[:-2])
-        parts = (np.broadcast_to(eu, lead + eu.shape[-1:]),
-                 np.broadcast_to(s3, lead + s3.shape[-2:]).reshape(lead + (-1,)))
+        lead = eu.shape[:-1]
+        if s3.shape[:-2] != lead:  # broadcasting is rare, and its helpers cost microseconds
+            lead = np.broadcast_shapes(lead, s3.shape[:-2])
+            eu, s3 = (np.broadcast_to(eu, lead + eu.shape[-1:]),
+                      np.broadcast_to(s3, lead + s3.shape[-2:]))
+        parts = (eu, s3.reshape(lead + (-1,)))
         return np.take(np.concatenate(parts, axis=-1), order, axis=-1)
 
     def log(self, x: np.ndarray, base: np.ndarray) -> np.ndarray:
