@@ -58,6 +58,7 @@ def test_benchmark_command_prints_learn_and_assess_figures_as_json(tmp_path, cap
     learn = figures["learn_assess"]
     assert (learn["correct"], learn["errors"]) == (2, 0)
     assert learn["first_fit_s"] > 0 and learn["second_fit_s"] > 0
+    assert 0 < learn["first_fit_cpu_s"] and 0 < learn["second_fit_cpu_s"]
     assert learn["read_assess_ms"]["n"] == 2  # one pass over the 2 recordings
     assert learn["read_assess_ms"]["median"] >= learn["assess_ms"]["median"]
     assert "learn_scaling" not in figures

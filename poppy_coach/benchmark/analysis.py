@@ -34,6 +34,7 @@ class LearnAssessReport:
     n_errors: int
     components: int
     first_fit_s: float
+    first_fit_cpu_s: float  # its CPU seconds: comparable across loads, unlike the wall time
     second_fit_s: float
     second_fit_cpu_s: float  # CPU seconds of this thread: about the wall time on a quiet machine
     sklearn_was_imported: bool  # before the first fit (then it paid no import)
@@ -47,7 +48,8 @@ class LearnAssessReport:
     def lines(self) -> list[str]:
         note = "" if not self.sklearn_was_imported else " (scikit-learn already imported)"
         return [
-            f"learn {self.exercise}: first fit in this process {self.first_fit_s:.2f} s{note}, "
+            f"learn {self.exercise}: first fit in this process {self.first_fit_s:.2f} s, CPU "
+            f"{self.first_fit_cpu_s:.2f} s{note}; "
             f"second {self.second_fit_s:.2f} s, CPU {self.second_fit_cpu_s:.2f} s "
             f"({self.n_correct} correct, {self.n_errors} erroneous recordings; "
             f"{self.components} components)",
@@ -61,6 +63,7 @@ class LearnAssessReport:
     def to_json(self) -> dict:
         return {"exercise": self.exercise, "correct": self.n_correct, "errors": self.n_errors,
                 "components": self.components, "first_fit_s": self.first_fit_s,
+                "first_fit_cpu_s": self.first_fit_cpu_s,
                 "second_fit_s": self.second_fit_s, "second_fit_cpu_s": self.second_fit_cpu_s,
                 "sklearn_was_imported": self.sklearn_was_imported,
                 "read_assess_ms": self.read_assess_ms.to_json(),
@@ -105,7 +108,7 @@ def learn_and_assess(items: list[tuple[dict, object]], exercise: str,
     tracemalloc.stop()
     frames = sum(r.n_frames for r in recordings) / len(recordings)
     return LearnAssessReport(exercise, len(correct), len(errors), model.gmm.n_components_,
-                             fits[0][0], fits[1][0], fits[1][1], imported,
+                             fits[0][0], fits[0][1], fits[1][0], fits[1][1], imported,
                              Spread.of(whole, 1e3), Spread.of(alone, 1e3), Spread.of(cpu, 1e3),
                              frames, peak / 2**20, peak_rss_mb())
 
