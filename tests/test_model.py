@@ -315,6 +315,18 @@ def test_classifier_confidence_and_unknown():
     assert np.allclose(back.probabilities(x), clf.probabilities(x))
 
 
+def test_the_classifier_learns_the_same_arrays_twice(small):
+    """`learn` of the same recordings writes the same model: the SVM's solver has a seed."""
+    from poppy_coach.analysis.classifier import CORRECT, ErrorClassifier
+
+    (_, report), _, _ = small
+    x = np.array(report.error_features + report.loo_features)
+    y = report.error_labels + [CORRECT] * len(report.loo_features)
+    first, _ = ErrorClassifier().fit(x, y).to_arrays()
+    second, _ = ErrorClassifier().fit(x, y).to_arrays()
+    assert all(np.array_equal(first[k], second[k]) for k in first)
+
+
 @pytest.mark.parametrize("exercise", ["CTK", "ELK", "RTK"])
 def test_shipped_models_load_and_assess_without_training(exercise, monkeypatch):
     from poppy_coach.analysis import classifier, gmm

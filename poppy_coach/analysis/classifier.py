@@ -69,7 +69,9 @@ def _fit_svm(x: np.ndarray, y: np.ndarray, n_classes: int) -> tuple[np.ndarray, 
     if len(present) == 1:
         intercept[present[0]] = 0.0
         return coef, intercept
-    svm = LinearSVC(C=_SVM_C, dual="auto", max_iter=20000).fit(x, y)
+    # A fixed seed: the dual solver visits the samples in a random order, so that without
+    # one two `learn`s of the same recordings wrote models differing by ~1e-5.
+    svm = LinearSVC(C=_SVM_C, dual="auto", max_iter=20000, random_state=0).fit(x, y)
     if len(present) == 2:
         coef[present[1]], intercept[present[1]] = svm.coef_[0], svm.intercept_[0]
         coef[present[0]], intercept[present[0]] = -svm.coef_[0], -svm.intercept_[0]
