@@ -115,6 +115,8 @@ def _frame_cost(model: ExerciseModel, recordings: list[Recording], passes: int,
                 costs.append(time.perf_counter() - start)
                 reps += sum(isinstance(e, RepetitionEnded) for e in events)
             t += rec.duration + dt * (still + 1)
+    # The stream ends, as a session does: the repetition in progress is scored (not timed).
+    reps += sum(isinstance(e, RepetitionEnded) for e in assessor.finish())
     arrays = sum(v.nbytes for v in vars(assessor).values() if isinstance(v, np.ndarray))
     return FrameCostReport(np.array(costs), np.array(cpu), reps, passes * len(recordings),
                            before, rss_mb(), arrays / 1024, pinning)
