@@ -45,7 +45,8 @@ FADING = {"fading-0.25": 0.25, "fading-0.5": 0.5}
 
 
 def fading_from_rest(scale: float):
-    """``rest_posture.from_rest`` with the arms' rest taken out near it only (``FADING``)."""
+    """``rest_posture.from_rest`` with the arms' rest taken out near it only (``FADING``);
+    it takes the trunk's and the arms' columns itself, whatever joints the model passes."""
     arms = rest_posture.position_columns(VARIANTS["arms"]).reshape(-1, 3)
     trunk = rest_posture.position_columns()
 

@@ -19,18 +19,28 @@ from poppy_coach.recordings import read_recording
 from conftest import DATA_DIR, KERAAL_COPIES
 
 
-def _leaned(recording: Recording, degrees: np.ndarray) -> Recording:
-    """The recording with the spine and head turned forward about SpineShoulder by
-    ``degrees[t]`` (about the sensor's x axis): a slumped trunk, arms as they were."""
+def _turned(recording: Recording, joints: tuple[Joint, ...], pivot: Joint,
+            axes: tuple[int, int], degrees: np.ndarray) -> Recording:
+    """The recording with ``joints`` turned about ``pivot`` by ``degrees[t]``, in the plane
+    of the sensor's ``axes`` (from the first towards the second)."""
     p = recording.positions.copy()
-    a = np.radians(degrees)[:, None]
-    top = p[:, Joint.SpineShoulder]
-    for joint in (Joint.SpineMid, Joint.Neck, Joint.Head):
-        v = p[:, joint] - top
-        y = v[:, 1:2] * np.cos(a) - v[:, 2:3] * np.sin(a)
-        z = v[:, 1:2] * np.sin(a) + v[:, 2:3] * np.cos(a)
-        p[:, joint] = top + np.concatenate([v[:, :1], y, z], axis=1)
+    cos, sin = np.cos(np.radians(degrees)), np.sin(np.radians(degrees))
+    centre = p[:, pivot]
+    u, w = axes
+    for joint in joints:
+        v = p[:, joint] - centre
+        turned = v.copy()
+        turned[:, u] = v[:, u] * cos - v[:, w] * sin
+        turned[:, w] = v[:, u] * sin + v[:, w] * cos
+        p[:, joint] = centre + turned
     return dataclasses.replace(recording, positions=p)
+
+
+def _leaned(recording: Recording, degrees: np.ndarray) -> Recording:
+    """The spine and head turned forward about SpineShoulder (about the sensor's x axis): a
+    slumped trunk, arms as they were."""
+    return _turned(recording, (Joint.SpineMid, Joint.Neck, Joint.Head), Joint.SpineShoulder,
+                   (1, 2), degrees)
 
 
 @pytest.fixture(scope="module")
@@ -85,17 +95,9 @@ LEFT_ARM = (Joint.ElbowLeft, Joint.WristLeft, Joint.HandLeft, Joint.HandTipLeft,
 
 
 def _arm_turned(recording: Recording, degrees: np.ndarray) -> Recording:
-    """The recording with the left arm turned away from the body about the left shoulder by
-    ``degrees[t]`` (about the sensor's z axis, in the frontal plane)."""
-    p = recording.positions.copy()
-    a = np.radians(degrees)[:, None]
-    pivot = p[:, Joint.ShoulderLeft]
-    for joint in LEFT_ARM:
-        v = p[:, joint] - pivot
-        x = v[:, :1] * np.cos(a) - v[:, 1:2] * np.sin(a)
-        y = v[:, :1] * np.sin(a) + v[:, 1:2] * np.cos(a)
-        p[:, joint] = pivot + np.concatenate([x, y, v[:, 2:]], axis=1)
-    return dataclasses.replace(recording, positions=p)
+    """The left arm turned away from the body about the left shoulder (about the sensor's z
+    axis, in the frontal plane)."""
+    return _turned(recording, LEFT_ARM, Joint.ShoulderLeft, (0, 1), degrees)
 
 
 @pytest.fixture(scope="module")

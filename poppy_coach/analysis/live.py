@@ -346,8 +346,9 @@ class LiveAssessor:
         about once per cycle of the movement. While the frames after a start are caught up,
         the finder's frame runs ahead of the last one aligned: no cost row beyond it yet."""
         rows = self._rows(self._rep_first, min(end, self._rep_last))
-        path = dtw.align_costs(self._cost_rows[rows], self.model.band, open_end=True).path
-        return float(path[-1, 1]) / (len(self.model.ideal_times) - 1)
+        # The path's last column is the open end's: no backtrack needed to know it.
+        last = dtw.open_end_column(dtw.accumulate(self._cost_rows[rows], self.model.band, True))
+        return last / (len(self.model.ideal_times) - 1)
 
     def _band_cost(self, pose: np.ndarray, lo: int, hi: int) -> np.ndarray:
         """The online DTW's local costs: the current frame's row, computed once in _align."""

@@ -150,6 +150,8 @@ class ExerciseModel:
         if subjects is not None and len(subjects) != len(correct):
             raise ValueError(f"{len(subjects)} subjects for {len(correct)} correct recordings")
         trimmed, threshold = demo_movements(correct, window_seconds)
+        # Chosen on all the demos, so each calibration fold's held-out person took part in
+        # the choice: a choice of joints, not a fit of numbers to them.
         rest_joints = TRUNK_JOINTS + still_arm_joints(trimmed)
         trimmed = [from_rest(x, 0, rest_joints) for x in trimmed]
         aligner = DemoAligner(trimmed, band)

@@ -31,7 +31,7 @@ import numpy as np
 
 from poppy_coach.analysis.features import FEATURE_JOINTS, JOINT_DIM, POSE_DIM
 from poppy_coach.analysis.segmentation import START_MARGIN
-from poppy_coach.skeleton.joints import Joint
+from poppy_coach.skeleton.joints import BODY_PARTS, Joint
 
 # The trunk's joints whose position moves with posture (SpineShoulder is the origin),
 # shoulders included: how they are held (raised, drawn forward) is posture too. Without
@@ -39,10 +39,10 @@ from poppy_coach.skeleton.joints import Joint
 # `scripts/compare_rest_variants.py`).
 TRUNK_JOINTS: tuple[Joint, ...] = (Joint.SpineMid, Joint.Neck, Joint.ShoulderLeft,
                                    Joint.ShoulderRight)
-# An arm's joints below the shoulder (the shoulder is the trunk's, above).
-ARM_JOINTS: tuple[tuple[Joint, ...], ...] = (
-    (Joint.ElbowLeft, Joint.WristLeft, Joint.HandLeft),
-    (Joint.ElbowRight, Joint.WristRight, Joint.HandRight))
+# Each arm's joints below the shoulder (the shoulder is the trunk's, above), by body part.
+ARM_PARTS: tuple[str, ...] = ("left_arm", "right_arm")
+ARM_JOINTS: tuple[tuple[Joint, ...], ...] = tuple(
+    tuple(j for j in BODY_PARTS[part] if j not in TRUNK_JOINTS) for part in ARM_PARTS)
 # How far (spine lengths) an arm's joints go from where they start, in the demos' mean
 # movement, for the arm to count as moved: three times the Kinect's noise (about 1 cm on a
 # 20 cm spine, 0.05; the positions' covariance floor, ``model.DEFAULT_REG_COVAR``, is its
@@ -57,16 +57,19 @@ REST_FRAMES = START_MARGIN // 2
 
 @lru_cache(maxsize=None)
 def position_columns(joints: tuple[Joint, ...] = TRUNK_JOINTS) -> np.ndarray:
-    """Columns of a flat pose holding ``joints``' positions."""
-    return np.array([FEATURE_JOINTS.index(j) * JOINT_DIM + 4 + c
-                     for j in joints for c in range(3)], dtype=int)
+    """Columns of a flat pose holding ``joints``' positions (read-only: it is cached)."""
+    columns = np.array([FEATURE_JOINTS.index(j) * JOINT_DIM + 4 + c
+                        for j in joints for c in range(3)], dtype=int)
+    columns.flags.writeable = False
+    return columns
 
 
 def arm_reaches(movements: list[np.ndarray]) -> list[float]:
     """Per arm of ``ARM_JOINTS``, how far (spine lengths) its joints go from where they
     start in the demos' mean movement (``movements``: (T_i, POSE_DIM) each, from their
     start), each demo laid on a common time line linearly: an arm that does not move needs
-    no alignment, and one that moves goes far on any time line."""
+    no alignment, and one that moves goes far on any time line. (Demos swinging the arm
+    opposite ways would cancel in the mean; none here do: `scripts/still_arms.py`.)"""
     steps = int(np.median([len(m) for m in movements]))
     line = np.linspace(0.0, 1.0, steps)
     reaches = []

@@ -124,7 +124,7 @@ def _learn(args: argparse.Namespace) -> int:
 
 def _learn_with(args: argparse.Namespace, progress: Progress) -> int:
     from poppy_coach.analysis.model import DEFAULT_COMPONENTS, ExerciseModel
-    from poppy_coach.analysis.rest_posture import ARM_JOINTS
+    from poppy_coach.analysis.rest_posture import ARM_JOINTS, ARM_PARTS
     from poppy_coach.analysis.scoring import LEVELS
     from poppy_coach.recordings import read_recording
 
@@ -159,11 +159,14 @@ def _learn_with(args: argparse.Namespace, progress: Progress) -> int:
         print(f"  GMM: {model.gmm.n_components_} components over (t, pose), "
               f"ideal movement of {len(model.ideal_times)} steps; segments: "
               + ", ".join(f"{s} {len(v)}" for s, v in model.segments.items()))
-        still = [arm for arm, joints in zip(("left arm", "right arm"), ARM_JOINTS)
+        still = [part.replace("_", " ") for part, joints in zip(ARM_PARTS, ARM_JOINTS)
                  if set(joints) <= set(model.rest_joints)]
         if still:
-            print(f"  {' and '.join(still)} still in this exercise: taken from its rest "
-                  f"posture, so how it hangs is not scored, its moving is")
+            one = len(still) == 1
+            print(f"  {' and '.join(still)} still in this exercise: taken from "
+                  f"{'its' if one else 'their'} rest posture, so how "
+                  f"{'it hangs' if one else 'they hang'} is not scored, "
+                  f"{'its' if one else 'their'} moving is")
         if model.meta["calibration"] != "leave one subject out":
             print(f"  warning: all {len(correct)} demonstrations are of one person (give the "
                   f"index a subject column if they are not): the calibration says how that "
