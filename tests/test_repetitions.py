@@ -134,3 +134,37 @@ def test_split_cycles_counts_the_cycles_of_a_noisy_periodic_signal():
     # Six periods, the signal at its minimum at both ends: six cycles, one period each.
     assert len(cycles) == 6
     assert all(90 <= b - a <= 110 for a, b in cycles)
+
+
+def test_the_live_assessor_counts_repetitions_done_back_to_back():
+    """Three correct CTK repetitions (the copies in tests/data) streamed one after the
+    other with no pause between: three repetitions, each ended within its own recording and
+    scored as a correct one (the last ended by the stream's end)."""
+    import dataclasses
+
+    from poppy_coach.analysis.live import LiveAssessor, RepetitionEnded
+    from poppy_coach.analysis.live_agreement import stream_recording
+    from poppy_coach.analysis.model import ExerciseModel
+    from poppy_coach.paths import MODELS_DIR
+    from poppy_coach.recordings import read_recording
+    from conftest import KERAAL_COPIES
+
+    model = ExerciseModel.load(MODELS_DIR / "CTK.npz")
+    parts = [read_recording(KERAAL_COPIES / f"G3-CTK-C-{i}.txt.gz") for i in range(3)]
+    offsets = np.cumsum([0.0] + [r.duration + 1 / r.frame_rate for r in parts[:-1]])
+    stream = dataclasses.replace(
+        parts[0], positions=np.concatenate([r.positions for r in parts]),
+        orientations=np.concatenate([r.orientations for r in parts]),
+        tracking=np.concatenate([r.tracking for r in parts]),
+        timestamps=np.concatenate([r.timestamps - r.timestamps[0] + t
+                                   for r, t in zip(parts, offsets)]))
+    ended = [e for e in stream_recording(LiveAssessor(model), stream)
+             if isinstance(e, RepetitionEnded)]
+    assert len(ended) == 3, [(e.start, e.end) for e in ended]
+    # Each ends within its own recording (at the return to the final pose, or the stream's
+    # end), the next one starting right after it.
+    for repetition, begins, part in zip(ended, offsets, parts):
+        assert begins < repetition.end <= begins + part.duration + 0.1
+    for before, after in zip(ended, ended[1:]):
+        assert 0 <= after.start - before.end < 0.1
+    assert all(e.global_score >= model.calibration.pass_score for e in ended)
