@@ -146,3 +146,19 @@ def test_cli_unknown_exercise_or_too_few_experts_is_one_error(tmp_path):
     done = run(tmp_path, "Es1")
     assert done.returncode == 2 and "Traceback" not in done.stderr
     assert str(tmp_path / "index.csv") in done.stderr and "Expert" in done.stderr
+
+
+@pytest.mark.skipif(not (SHARED_DATA_DIR / "keraal").is_dir(), reason="no KERAAL data")
+def test_live_scores_count_only_what_the_coach_counts():
+    """A movement the live assessor does not recognise as the exercise is not counted in a
+    subject's live score, as a session does not count it (KERAAL: an ELK execution streamed
+    to the CTK model, against a CTK one)."""
+    from poppy_coach.analysis.kimore_study import live_scores
+    from poppy_coach.analysis.model import ExerciseModel
+    from poppy_coach.paths import MODELS_DIR
+    from poppy_coach.recordings import read_recording
+
+    ctk = ExerciseModel.load(MODELS_DIR / "CTK.npz")
+    keraal = SHARED_DATA_DIR / "keraal" / "kinect"
+    assert len(live_scores(ctk, read_recording(keraal / "CTK" / "G3-CTK-C-0.txt"))) == 1
+    assert live_scores(ctk, read_recording(keraal / "ELK" / "G3-ELK-C-0.txt")) == []

@@ -12,7 +12,8 @@ Each other subject is then scored two ways:
   - offline: its recording cut the same way, each repetition assessed by the model
     (``model.score``), the subject's score the mean of its repetitions' global scores;
   - live: its whole recording streamed frame by frame through ``LiveAssessor``, which finds
-    the repetitions itself; the subject's score the mean of the repetitions it ended.
+    the repetitions itself; the subject's score the mean of the repetitions it ended and
+    recognised as the exercise, those a session counts.
 
 Pure computation: the caller reads the recordings (``poppy-coach kimore-study``).
 """
@@ -110,10 +111,11 @@ class ExerciseResult:
 
 def live_scores(model: ExerciseModel, recording: Recording) -> list[float]:
     """Global scores of the repetitions the live assessor finds in a whole recording (on
-    positions only when its orientations are derived, as the coach does)."""
+    positions only when its orientations are derived, as the coach does) and recognises as
+    the exercise: the coach counts no other (it asks the patient to try again)."""
     assessor = LiveAssessor(model, positions_only=recording.orientations_derived)
     return [e.global_score for e in stream_recording(assessor, recording)
-            if isinstance(e, RepetitionEnded)]
+            if isinstance(e, RepetitionEnded) and e.recognised]
 
 
 def middle(items: list, n: int) -> list:
