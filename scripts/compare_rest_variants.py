@@ -10,7 +10,8 @@ detected start), it prints the leave-one-subject-out detection AUC of every UI-P
 movement (as ``poppy-coach cross-subject``) and the KERAAL Table I detection AUC of every
 exercise (as ``poppy-coach evaluate``). Variants: none, trunk (SpineMid, Neck), kept
 (trunk and shoulders), still-arms (kept, and the arm each model's demos leave still: the
-code's choice), arms (the arm joints but the shoulders), every (every feature joint), and
+code's choice), left-arm (kept, and the left arm in every exercise: UI-PRMD's other arm,
+m08's included), arms (the arm joints but the shoulders), every (every feature joint), and
 fading-0.25 / fading-0.5 (the kept joints, and each arm joint's rest taken out only near
 it: weighted by exp(-d^2 / 2 s^2), d its distance from its rest, s 0.25 or 0.5 spine
 lengths, so that a raised arm keeps its place). Every variant but still-arms fixes the
@@ -38,6 +39,8 @@ VARIANTS = {
     "arms": tuple(j for j in FEATURE_JOINTS if j not in TRUNK + SHOULDERS
                   and j != Joint.SpineShoulder),
     "every": tuple(j for j in FEATURE_JOINTS if j != Joint.SpineShoulder),  # the origin
+    # UI-PRMD's still arm taken from its rest in every movement, m08's included.
+    "left-arm": rest_posture.TRUNK_JOINTS + rest_posture.ARM_JOINTS[0],
 }
 
 

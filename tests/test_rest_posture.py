@@ -43,6 +43,14 @@ def _leaned(recording: Recording, degrees: np.ndarray) -> Recording:
                    (1, 2), degrees)
 
 
+def _during(model: ExerciseModel, recording: Recording, degrees: float, frames: int
+            ) -> np.ndarray:
+    """Per frame, an angle reached during the movement: 0 until twice the rest's frames
+    after the detected start, then rising to ``degrees`` over ``frames`` frames."""
+    since = np.arange(recording.n_frames) - model.start_frame(recording) - 2 * REST_FRAMES
+    return degrees * np.clip(since / frames, 0.0, 1.0)
+
+
 @pytest.fixture(scope="module")
 def ctk():
     return ExerciseModel.load(MODELS_DIR / "CTK.npz")
@@ -81,10 +89,7 @@ def test_a_trunk_leaning_during_the_movement_lowers_the_spine_score(ctk, executi
     """The same 15 degrees reached during the movement (a compensation) is still an error of
     the spine, and of the spine only."""
     straight = ctk.percent(ctk.score(execution)[1])
-    start = ctk.start_frame(execution)
-    degrees = 15.0 * np.clip((np.arange(execution.n_frames) - start - 2 * REST_FRAMES) / 40,
-                             0.0, 1.0)
-    leaning = ctk.percent(ctk.score(_leaned(execution, degrees))[1])
+    leaning = ctk.percent(ctk.score(_leaned(execution, _during(ctk, execution, 15.0, 40)))[1])
     assert leaning["spine"] < straight["spine"] - 30, (straight, leaning)
     for arm in ("left_arm", "right_arm"):
         assert leaning[arm] == pytest.approx(straight[arm], abs=1.0), arm
@@ -135,10 +140,8 @@ def test_a_still_arm_moved_during_the_movement_lowers_its_score(abduction):
     arm, not the right."""
     model, execution = abduction
     straight = model.percent(model.score(execution)[1])
-    start = model.start_frame(execution)
-    degrees = 20.0 * np.clip((np.arange(execution.n_frames) - start - 2 * REST_FRAMES) / 30,
-                             0.0, 1.0)
-    moved = model.percent(model.score(_arm_turned(execution, degrees))[1])
+    moved = model.percent(model.score(_arm_turned(execution, _during(model, execution, 20.0,
+                                                                     30)))[1])
     assert moved["left_arm"] < straight["left_arm"] - 30, (straight, moved)
     assert moved["right_arm"] == pytest.approx(straight["right_arm"], abs=1.0)
 

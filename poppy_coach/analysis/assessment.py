@@ -114,6 +114,14 @@ def advice_matches_scores(body_part: str, percents: dict[str, float]) -> bool:
     return other is None or percents[body_part] <= percents[other]
 
 
+def label_the_scores_allow(label: str, percents: dict[str, float]) -> str:
+    """The classifier's ``label``, or "unknown" when it names an error on an arm that
+    ``percents`` contradict (``advice_matches_scores``)."""
+    if label in (CORRECT, UNKNOWN) or advice_matches_scores(split_label(label)[1], percents):
+        return label
+    return UNKNOWN
+
+
 def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
                     advice: AdviceBook, language: str,
                     percents: dict[str, float] | None = None) -> ErrorReport | None:
@@ -134,13 +142,12 @@ def recognise_error(model: ExerciseModel, poses: np.ndarray, scored: Scored,
     if percents["global"] >= model.calibration_for(scored).pass_score:
         return None
     prediction = model.classifier.predict(model.deviation_features(poses, scored))
-    if prediction.label == CORRECT:
+    label = label_the_scores_allow(prediction.label, percents)
+    if label == CORRECT:
         return None
-    if prediction.label == UNKNOWN:
+    if label == UNKNOWN:
         return ErrorReport(UNKNOWN, None, prediction.confidence, None)
-    error, part = split_label(prediction.label)
-    if not advice_matches_scores(part, percents):
-        return ErrorReport(UNKNOWN, None, prediction.confidence, None)
+    error, part = split_label(label)
     return ErrorReport(error, part, prediction.confidence,
                        advice.sentence(model.exercise, error, part, language))
 

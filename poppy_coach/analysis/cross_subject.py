@@ -204,16 +204,14 @@ def matching_allowance(calibration: Calibration, scored: list[Scored], target: f
     """The allowance, in ``calibration``'s spreads, at which the median global score of
     ``scored`` is ``target`` (bisection: the scores grow with the allowance); ``most`` if
     even that leaves them below."""
-    def median_at(spreads: float) -> float:
-        shifted = replace(calibration, allowance=spreads * calibration.spread)
-        return float(np.median([level_percents(shifted, s)["global"] for s in scored]))
+    from scipy.optimize import bisect
 
-    low, high = 0.0, most
-    if median_at(low) >= target:
-        return low
-    if median_at(high) < target:
-        return high
-    while high - low > 0.01:
-        middle = (low + high) / 2
-        low, high = (middle, high) if median_at(middle) < target else (low, middle)
-    return (low + high) / 2
+    def shortfall(spreads: float) -> float:
+        shifted = replace(calibration, allowance=spreads * calibration.spread)
+        return float(np.median([level_percents(shifted, s)["global"] for s in scored])) - target
+
+    if shortfall(0.0) >= 0:
+        return 0.0
+    if shortfall(most) < 0:
+        return most
+    return bisect(shortfall, 0.0, most, xtol=0.01)

@@ -23,8 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
-from poppy_coach.analysis.assessment import advice_matches_scores
-from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier, split_label
+from poppy_coach.analysis.assessment import label_the_scores_allow
+from poppy_coach.analysis.classifier import CORRECT, UNKNOWN, ErrorClassifier
 from poppy_coach.analysis.cross_subject import detection_auc
 from poppy_coach.analysis.features import BODY_PART_NAMES
 from poppy_coach.analysis.calibration import calibration_from, level_percents
@@ -122,7 +122,7 @@ def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
                     ) -> tuple[str, float]:
     """Label of recording k by a classifier fitted without it, as
     ``assessment.recognise_error`` gives it: "correct" when its score passed, "unknown"
-    when it names an arm its ``percents`` contradict (``advice_matches_scores``)."""
+    when it names an arm its ``percents`` contradict (``label_the_scores_allow``)."""
     if passed:
         return CORRECT, 1.0
     keep = [i for i in range(len(labels)) if i != k]
@@ -130,10 +130,7 @@ def _held_out_label(features: list[np.ndarray], labels: list[str], k: int,
         return UNKNOWN, 0.0
     clf = ErrorClassifier().fit(np.array([features[i] for i in keep]), [labels[i] for i in keep])
     p = clf.predict(x)
-    if p.label not in (CORRECT, UNKNOWN) and not advice_matches_scores(split_label(p.label)[1],
-                                                                        percents):
-        return UNKNOWN, p.confidence
-    return p.label, p.confidence
+    return label_the_scores_allow(p.label, percents), p.confidence
 
 
 def evaluate_exercise(exercise: str, correct: list[tuple[str, Recording]],

@@ -157,12 +157,12 @@ def study_exercise(exercise: str, recordings: dict[str, Recording], groups: dict
             reps = [with_derived_orientations(r) for r in reps]
             recording = with_derived_orientations(recording)
         offline = [model.percent(model.score(r)[1])["global"] for r in reps]
-        live = live_scores(model, recording) if live else []
+        found = live_scores(model, recording) if live else []
         result.subjects.append(SubjectResult(
             subject, groups[subject], clinical.get(subject, float("nan")),
             float(np.mean(offline)) if offline else float("nan"),
-            float(np.mean(live)) if live else float("nan"), len(reps), len(live)))
+            float(np.mean(found)) if found else float("nan"), len(reps), len(found)))
         log.info("%s %s: offline %.1f (%d reps), live %.1f (%d reps), TS %.1f", exercise,
                  subject, result.subjects[-1].offline, len(reps), result.subjects[-1].live,
-                 len(live), result.subjects[-1].clinical)
+                 len(found), result.subjects[-1].clinical)
     return result, model
